@@ -1,0 +1,1 @@
+//! 1 kHz actuator interpolation of the newest plan.

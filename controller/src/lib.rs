@@ -1,0 +1,1 @@
+//! The MPC: OCP and RA-OCP assembly, SQP, QP backends, real-time iteration.

@@ -1,0 +1,1 @@
+//! State-estimate intake: INS samples to path-relative vehicle states.

@@ -1,0 +1,13 @@
+//! The physics of ramp: parameters and their configuration files, the Fiala tire, the
+//! single-track vehicle model in time and in path progress, and its trapezoidal
+//! discretization (paper §II–III, DESIGN.md §1).
+
+pub mod config;
+pub mod params;
+pub mod tire;
+pub mod trapezoid;
+pub mod vehicle;
+
+pub use config::{ConfigError, VehicleConfig};
+pub use params::{ActuatorLimits, Range, TireParams, TireSets, Vehicle};
+pub use vehicle::{NU, NX};

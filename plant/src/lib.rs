@@ -1,0 +1,1 @@
+//! Simulated car: the time-domain model integrated in global coordinates.
