@@ -1,0 +1,39 @@
+//! The commands, one module per command group.
+//!
+//! # Adding a command
+//! 1. Write `cmd/<name>.rs` with a clap `Args` struct (doc comments become the help text) and
+//!    `pub fn run(args: Args) -> anyhow::Result<()>`. A group of subcommands (like `model`) is a
+//!    directory `cmd/<name>/` whose `mod.rs` holds a `Subcommand` enum with its own `run`.
+//! 2. Add `pub mod <name>;` and a variant to [`Command`] below, with its arm in
+//!    [`Command::run`].
+//!
+//! Reuse the shared flags in [`args`] (`--vehicle FILE`, `--out DIR`, …) with
+//! `#[command(flatten)]` so that every command spells them the same way, and [`crate::plot`]
+//! for figures. Print results to stdout, diagnostics to stderr; return an error (with
+//! `anyhow::Context` naming what was being done) for a non-zero exit.
+
+pub mod args;
+pub mod model;
+pub mod tire_curves;
+
+use clap::Subcommand;
+
+/// The top-level commands of `ramp`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Evaluate the vehicle model: tire forces and state derivatives.
+    #[command(subcommand)]
+    Model(model::Command),
+    /// Plot the front lateral tire force over slip angle for several θ (paper Fig. 3).
+    TireCurves(tire_curves::Args),
+}
+
+impl Command {
+    /// Run the chosen command.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Self::Model(c) => c.run(),
+            Self::TireCurves(a) => tire_curves::run(a),
+        }
+    }
+}

@@ -1,0 +1,380 @@
+//! The QP of one SQP iteration, and the backends that solve it.
+//!
+//! [`MpcQp`] is the linearized (RA-)OCP in *step* variables, in the structure the MPC has:
+//! `1 + M` state chains (the nominal `x̄ = x⁰` and the particles `x^i`) over nodes
+//! `k = 0..=N`, one shared control sequence `ū`, and, when `M ≥ 1`, the CVaR risk variables
+//! `(ξ, y)`. It holds small dense blocks, not a sparse matrix, so that each backend can use
+//! the structure its own way: the clarabel backend scatters the blocks into a CSC pattern
+//! built once at setup; the condensed interior-point backend eliminates the states.
+//!
+//! All quantities are in the scaled units chosen by the assembler (`ocp`); the QP knows
+//! nothing about physics.
+//!
+//! # The problem
+//! Variables: `Δx^i_k ∈ ℝ^NX` (`i = 0..=M`, `k = 0..=N`), `Δū_k ∈ ℝ^NU` (`k = 0..=N`),
+//! `Δξ ∈ ℝ`, `Δy ∈ ℝ^M`.
+//!
+//! ```text
+//! min  Σ_{i,k} ½ Δx^i_kᵀ diag(hx) Δx^i_k + gxᵀ Δx^i_k
+//!    + Σ_k ½ Δū_kᵀ diag(hu) Δū_k + guᵀ Δū_k + Σ_{k<N} Δū_kᵀ diag(hu_next_k) Δū_{k+1}
+//!    + ½ h_xi Δξ² + g_xi Δξ + Σ_i ½ h_y Δy_i² + g_y,i Δy_i
+//! s.t. for every chain i and interval k (NX rows):
+//!        A Δx^i_k + C Δx^i_{k+1} + B Δū_k + D Δū_{k+1} + Bn Δx̄_k + Dn Δx̄_{k+1} = dyn_rhs
+//!        (Bn, Dn couple a particle to the nominal through its feedback law; zero for i = 0)
+//!      node 0: Δx^i_0 = 0, Δū_0 = 0                              (InitialNode::Fixed)
+//!          or  Δx̄_N − Δx̄_0 = link_x (t row: Δx̄_0[t] = link_x[t]),
+//!              Δū_N − Δū_0 = link_u                                (InitialNode::Periodic)
+//!      u_lo_k ≤ Δū_k ≤ u_hi_k                                      k = 1..=N
+//!      node_lo ≤ cxᵀ Δx̄_k + cuᵀ Δū_k ≤ node_hi   (node_rows per node, k = 1..=N)
+//!      CVaR (M ≥ 1), for i = 1..=M, k = 1..=N:
+//!        +Δe^i_k − Δξ − Δy_i ≤ b_plus,   −Δe^i_k − Δξ − Δy_i ≤ b_minus,
+//!        Mα Δξ + Σ_i Δy_i ≤ b_sum,        Δy_i ≥ y_lo_i
+//! ```
+//! Bounds may be infinite (`f64::INFINITY`) for one-sided rows.
+
+pub mod clarabel;
+
+use model::{NU, NX};
+use nalgebra::{SMatrix, SVector};
+
+/// `NX`-vector.
+pub type VecX = SVector<f64, NX>;
+/// `NU`-vector.
+pub type VecU = SVector<f64, NU>;
+/// `NX × NX` block.
+pub type MatXX = SMatrix<f64, NX, NX>;
+/// `NX × NU` block.
+pub type MatXU = SMatrix<f64, NX, NU>;
+
+/// How node 0 enters the problem.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitialNode {
+    /// `(x_0, u_0) = (x_init, u_init)`: the MPC.
+    Fixed,
+    /// Node 0 is free and wraps to node N: the periodic racing line (nominal chain only).
+    Periodic,
+}
+
+/// Sizes of an [`MpcQp`]; fixed at setup.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct QpDims {
+    /// Horizon `N`: intervals, with nodes `0..=N`.
+    pub horizon: usize,
+    /// Particles `M`; `0` is the nominal OCP (no risk variables).
+    pub particles: usize,
+    /// General inequality rows on each nominal node `k = 1..=N` (track bounds, adhesion…).
+    pub node_rows: usize,
+    /// How node 0 enters.
+    pub initial: InitialNode,
+}
+
+impl QpDims {
+    /// Number of state chains, `1 + M`.
+    pub fn chains(&self) -> usize {
+        1 + self.particles
+    }
+
+    /// Index of node `k` of chain `i` in per-node arrays (`k = 0..=N`).
+    pub fn node(&self, i: usize, k: usize) -> usize {
+        i * (self.horizon + 1) + k
+    }
+
+    /// Index of interval `k` of chain `i` in per-interval arrays (`k = 0..N`).
+    pub fn interval(&self, i: usize, k: usize) -> usize {
+        i * self.horizon + k
+    }
+
+    /// Index of CVaR row `(i, k)` for particle `i = 1..=M`, node `k = 1..=N`.
+    pub fn cvar(&self, i: usize, k: usize) -> usize {
+        (i - 1) * self.horizon + (k - 1)
+    }
+
+    /// Index of general row `j` at node `k = 1..=N`.
+    pub fn node_row(&self, k: usize, j: usize) -> usize {
+        (k - 1) * self.node_rows + j
+    }
+
+    /// Check the dimensions are usable.
+    pub fn validate(&self) -> Result<(), SetupError> {
+        if self.horizon == 0 {
+            return Err(SetupError::Dimension { what: "horizon must be ≥ 1" });
+        }
+        if self.initial == InitialNode::Periodic && self.particles > 0 {
+            return Err(SetupError::Unsupported { what: "periodic problems have no particles" });
+        }
+        Ok(())
+    }
+}
+
+/// Linearized dynamics of one interval of one chain (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DynBlock {
+    /// On `Δx^i_k`.
+    pub a: MatXX,
+    /// On `Δx^i_{k+1}`.
+    pub c: MatXX,
+    /// On `Δū_k`.
+    pub b: MatXU,
+    /// On `Δū_{k+1}`.
+    pub d: MatXU,
+    /// On the nominal `Δx̄_k` (particles only).
+    pub bn: MatXX,
+    /// On the nominal `Δx̄_{k+1}` (particles only).
+    pub dn: MatXX,
+    /// Right-hand side (minus the residual at the iterate).
+    pub rhs: VecX,
+}
+
+impl DynBlock {
+    /// All blocks zero.
+    pub fn zeros() -> Self {
+        Self {
+            a: MatXX::zeros(),
+            c: MatXX::zeros(),
+            b: MatXU::zeros(),
+            d: MatXU::zeros(),
+            bn: MatXX::zeros(),
+            dn: MatXX::zeros(),
+            rhs: VecX::zeros(),
+        }
+    }
+}
+
+/// A general inequality row on a nominal node: `lo ≤ cxᵀ Δx̄_k + cuᵀ Δū_k ≤ hi`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeRow {
+    pub cx: VecX,
+    pub cu: VecU,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// The CVaR rows' data (present when `M ≥ 1`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CvarData {
+    /// `Mα`, the weight of `Δξ` in the sum row.
+    pub m_alpha: f64,
+    /// Index of the lateral deviation `e` in the state.
+    pub e_index: usize,
+    /// Right-hand sides of the `+Δe` rows, `[dims.cvar(i, k)]`.
+    pub b_plus: Vec<f64>,
+    /// Right-hand sides of the `−Δe` rows, `[dims.cvar(i, k)]`.
+    pub b_minus: Vec<f64>,
+    /// Right-hand side of the sum row `Mα Δξ + Σ Δy ≤ b_sum`.
+    pub b_sum: f64,
+    /// Lower bounds `Δy_i ≥ y_lo_i`, `[i − 1]`.
+    pub y_lo: Vec<f64>,
+}
+
+/// The structured QP (see the module docs). Allocated once by [`MpcQp::new`]; each SQP
+/// iteration overwrites the values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpcQp {
+    pub dims: QpDims,
+    /// Dynamics blocks, `[dims.interval(i, k)]`.
+    pub dynamics: Vec<DynBlock>,
+    /// Diagonal state Hessian, `[dims.node(i, k)]`.
+    pub hx: Vec<VecX>,
+    /// State gradient, `[dims.node(i, k)]`.
+    pub gx: Vec<VecX>,
+    /// Diagonal control Hessian, `[k]`, `k = 0..=N`.
+    pub hu: Vec<VecU>,
+    /// Diagonal coupling of `Δū_k` and `Δū_{k+1}`, `[k]`, `k = 0..N`.
+    pub hu_next: Vec<VecU>,
+    /// Control gradient, `[k]`.
+    pub gu: Vec<VecU>,
+    /// Control bounds on `Δū_k`, `[k − 1]`, `k = 1..=N`.
+    pub u_lo: Vec<VecU>,
+    pub u_hi: Vec<VecU>,
+    /// General node rows, `[dims.node_row(k, j)]`.
+    pub node_rows: Vec<NodeRow>,
+    /// Periodic link right-hand sides (see [`InitialNode::Periodic`]).
+    pub link_x: VecX,
+    pub link_u: VecU,
+    /// Risk-variable cost: `½ h_xi Δξ² + g_xi Δξ` and `½ h_y Δy_i² + g_y_i Δy_i`.
+    pub h_xi: f64,
+    pub g_xi: f64,
+    pub h_y: f64,
+    pub g_y: Vec<f64>,
+    /// CVaR rows (`None` when `M = 0`).
+    pub cvar: Option<CvarData>,
+}
+
+impl MpcQp {
+    /// A zero problem of the given dimensions.
+    pub fn new(dims: QpDims) -> Result<Self, SetupError> {
+        dims.validate()?;
+        let (n, m) = (dims.horizon, dims.particles);
+        let nodes = dims.chains() * (n + 1);
+        Ok(Self {
+            dims,
+            dynamics: vec![DynBlock::zeros(); dims.chains() * n],
+            hx: vec![VecX::zeros(); nodes],
+            gx: vec![VecX::zeros(); nodes],
+            hu: vec![VecU::zeros(); n + 1],
+            hu_next: vec![VecU::zeros(); n],
+            gu: vec![VecU::zeros(); n + 1],
+            u_lo: vec![VecU::repeat(f64::NEG_INFINITY); n],
+            u_hi: vec![VecU::repeat(f64::INFINITY); n],
+            node_rows: vec![
+                NodeRow {
+                    cx: VecX::zeros(),
+                    cu: VecU::zeros(),
+                    lo: f64::NEG_INFINITY,
+                    hi: f64::INFINITY,
+                };
+                n * dims.node_rows
+            ],
+            link_x: VecX::zeros(),
+            link_u: VecU::zeros(),
+            h_xi: 0.0,
+            g_xi: 0.0,
+            h_y: 0.0,
+            g_y: vec![0.0; m],
+            cvar: (m > 0).then(|| CvarData {
+                m_alpha: 0.0,
+                e_index: model::vehicle::ix::E,
+                b_plus: vec![0.0; m * n],
+                b_minus: vec![0.0; m * n],
+                b_sum: 0.0,
+                y_lo: vec![0.0; m],
+            }),
+        })
+    }
+
+    /// Whether every number in the problem is a number (bounds may be infinite).
+    pub fn is_finite(&self) -> bool {
+        let fin = |s: &[f64]| s.iter().all(|v| v.is_finite());
+        let no_nan = |s: &[f64]| s.iter().all(|v| !v.is_nan());
+        self.dynamics.iter().all(|d| {
+            fin(d.a.as_slice())
+                && fin(d.b.as_slice())
+                && fin(d.c.as_slice())
+                && fin(d.d.as_slice())
+                && fin(d.bn.as_slice())
+                && fin(d.dn.as_slice())
+                && fin(d.rhs.as_slice())
+        }) && self.hx.iter().chain(&self.gx).all(|v| fin(v.as_slice()))
+            && self.hu.iter().chain(&self.hu_next).chain(&self.gu).all(|v| fin(v.as_slice()))
+            && self.u_lo.iter().chain(&self.u_hi).all(|v| no_nan(v.as_slice()))
+            && self.node_rows.iter().all(|r| {
+                fin(r.cx.as_slice()) && fin(r.cu.as_slice()) && !r.lo.is_nan() && !r.hi.is_nan()
+            })
+            && fin(self.link_x.as_slice())
+            && fin(self.link_u.as_slice())
+            && fin(&[self.h_xi, self.g_xi, self.h_y])
+            && fin(&self.g_y)
+            && self.cvar.as_ref().is_none_or(|c| {
+                fin(&c.b_plus) && fin(&c.b_minus) && fin(&[c.b_sum, c.m_alpha]) && fin(&c.y_lo)
+            })
+    }
+}
+
+/// A QP solution: the steps and the multipliers, laid out like [`MpcQp`].
+///
+/// Multiplier signs: the Lagrangian is `cost + Σ λᵀ(rows − rhs) + Σ μ (row − bound)`, with a
+/// two-sided row's `μ` positive when its upper side is active and negative for the lower.
+#[derive(Clone, Debug, PartialEq)]
+pub struct QpSolution {
+    /// State steps, `[dims.node(i, k)]`.
+    pub dx: Vec<VecX>,
+    /// Control steps, `[k]`, `k = 0..=N`.
+    pub du: Vec<VecU>,
+    /// Risk-variable steps.
+    pub d_xi: f64,
+    pub d_y: Vec<f64>,
+    /// Dynamics multipliers, `[dims.interval(i, k)]`.
+    pub lambda_dyn: Vec<VecX>,
+    /// Control-bound multipliers, `[k − 1]`.
+    pub mu_u: Vec<VecU>,
+    /// Node-row multipliers, `[dims.node_row(k, j)]`.
+    pub mu_node: Vec<f64>,
+    /// CVaR row multipliers (`≥ 0`), `[dims.cvar(i, k)]`, and the sum row's and `y` bounds'.
+    pub mu_cvar_plus: Vec<f64>,
+    pub mu_cvar_minus: Vec<f64>,
+    pub mu_sum: f64,
+    pub mu_y: Vec<f64>,
+    /// Objective value of the QP at the solution.
+    pub objective: f64,
+    /// Iterations the backend used.
+    pub iterations: u32,
+}
+
+impl QpSolution {
+    /// A zero solution sized for `dims`.
+    pub fn new(dims: &QpDims) -> Self {
+        let (n, m) = (dims.horizon, dims.particles);
+        Self {
+            dx: vec![VecX::zeros(); dims.chains() * (n + 1)],
+            du: vec![VecU::zeros(); n + 1],
+            d_xi: 0.0,
+            d_y: vec![0.0; m],
+            lambda_dyn: vec![VecX::zeros(); dims.chains() * n],
+            mu_u: vec![VecU::zeros(); n],
+            mu_node: vec![0.0; n * dims.node_rows],
+            mu_cvar_plus: vec![0.0; m * n],
+            mu_cvar_minus: vec![0.0; m * n],
+            mu_sum: 0.0,
+            mu_y: vec![0.0; m],
+            objective: 0.0,
+            iterations: 0,
+        }
+    }
+}
+
+/// Outcome of a QP solve. `#[repr(u8)]` so it can ride in messages.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpStatus {
+    /// Solved to the backend's tolerances.
+    Solved = 0,
+    /// Solved to reduced tolerances; usable.
+    AlmostSolved = 1,
+    /// The constraints cannot be satisfied.
+    PrimalInfeasible = 2,
+    /// The objective is unbounded below.
+    DualInfeasible = 3,
+    /// Iteration limit reached first.
+    MaxIterations = 4,
+    /// Time budget reached first.
+    MaxTime = 5,
+    /// The solver broke down numerically (factorization failure, NaN in an iterate).
+    NumericalError = 6,
+    /// The problem data hold a NaN or an infinity where none is allowed.
+    InvalidData = 7,
+}
+
+impl QpStatus {
+    /// Whether the solution may be used as a step.
+    pub fn is_usable(self) -> bool {
+        matches!(self, QpStatus::Solved | QpStatus::AlmostSolved)
+    }
+}
+
+/// Why a backend could not be built. `Copy` with static messages (STYLE.md §8).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum SetupError {
+    /// Inconsistent or unusable dimensions.
+    #[error("bad QP dimensions: {what}")]
+    Dimension { what: &'static str },
+    /// The backend does not handle this kind of problem.
+    #[error("not supported by this QP backend: {what}")]
+    Unsupported { what: &'static str },
+}
+
+/// A QP solver for [`MpcQp`]: built once for fixed dimensions, then solves repeatedly.
+pub trait QpBackend {
+    /// Tunable settings of the backend.
+    type Settings: Clone + Default;
+
+    /// Build the solver for problems of `dims` (may allocate; nothing else does).
+    fn setup(dims: &QpDims, settings: &Self::Settings) -> Result<Self, SetupError>
+    where
+        Self: Sized;
+
+    /// Solve `qp` into `sol`. Problem values may change between calls; dimensions may not.
+    fn solve(&mut self, qp: &MpcQp, sol: &mut QpSolution) -> QpStatus;
+
+    /// A short name for reports.
+    fn name(&self) -> &'static str;
+}
