@@ -246,9 +246,10 @@ impl LineChart {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing `{}`: {e}", self.title);
         area.fill(&WHITE).map_err(e)?;
         let (xr, yr) = self.ranges();
+        let (x_span, y_span) = (xr.end - xr.start, yr.end - yr.start);
         let (w, h) = area.dim_in_pixel();
-        // Text sizes scale with the figure so that panels stay legible.
-        let unit = f64::from(w.min(h * 3 / 2)).max(300.0) / 1200.0;
+        // Text sizes scale with the figure, but not below 3/4 of a full-size figure's.
+        let unit = (f64::from(w.min(h * 3 / 2)) / 1200.0).max(0.75);
         let px = |p: f64| (p * unit).round().max(10.0);
         let mut chart = ChartBuilder::on(area)
             .caption(&self.title, (FONT, px(30.0)))
@@ -257,8 +258,11 @@ impl LineChart {
             .y_label_area_size(px(90.0) as i32)
             .build_cartesian_2d(xr, yr)
             .map_err(e)?;
+        let (x_fmt, y_fmt) = (tick_formatter(&x_span), tick_formatter(&y_span));
         chart
             .configure_mesh()
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
             .x_desc(&self.x_label)
             .y_desc(&self.y_label)
             .label_style((FONT, px(18.0)))
@@ -292,7 +296,7 @@ impl LineChart {
                 }
                 .map_err(e)?;
                 if k == 0 && !s.label.is_empty() {
-                    let (dashed, len) = (s.dashed, px(30.0) as i32);
+                    let (dashed, len) = (s.dashed, px(20.0) as i32);
                     ann.label(&s.label).legend(move |(x, y)| {
                         let pts = if dashed {
                             vec![(x, y), (x + len / 3, y), (x + len * 2 / 3, y), (x + len, y)]
@@ -320,6 +324,29 @@ impl LineChart {
     /// Write `dir/stem.png` and `dir/stem.svg` (the directory must exist).
     pub fn save(&self, dir: &Path, stem: &str) -> anyhow::Result<Saved> {
         save_panels(dir, stem, std::slice::from_ref(self), self.size)
+    }
+}
+
+/// Tick labels for an axis spanning `span`: as many decimals as its finest tick step can need,
+/// trailing zeros trimmed, and no `-0`.
+fn tick_formatter(span: &f64) -> impl Fn(&f64) -> String + use<> {
+    let decimals = if *span > 0.0 && span.is_finite() {
+        (-(span / 10.0).log10().floor()).clamp(0.0, 12.0) as usize
+    } else {
+        3
+    };
+    move |v: &f64| {
+        let s = format!("{v:.decimals$}");
+        let s = if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            &s
+        };
+        if s == "-0" {
+            "0".to_owned()
+        } else {
+            s.to_owned()
+        }
     }
 }
 
@@ -394,6 +421,18 @@ mod tests {
         assert!(x.start < x.end && y.start < y.end);
         let nan = LineChart::new("t").series(Series::new("a", [(0.0, f64::NAN), (1.0, 2.0)]));
         assert!(nan.ranges().1.start.is_finite());
+    }
+
+    #[test]
+    fn tick_labels_are_short_and_never_negative_zero() {
+        let f = tick_formatter(&0.6);
+        assert_eq!(f(&-0.0), "0");
+        assert_eq!(f(&-1e-17), "0");
+        assert_eq!(f(&0.30000000000000004), "0.3");
+        assert_eq!(f(&-0.25), "-0.25");
+        let f = tick_formatter(&600.0);
+        assert_eq!(f(&100.0), "100");
+        assert_eq!(f(&-0.0), "0");
     }
 
     #[test]

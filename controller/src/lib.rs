@@ -1,1 +1,11 @@
-//! The MPC: OCP and RA-OCP assembly, SQP, QP backends, real-time iteration.
+//! The MPC of ramp: assembly of the nominal and risk-averse optimal control problems into a
+//! structured QP (`ocp`), the QP backends (`qp`), sequential quadratic programming (`sqp`) and
+//! the reference it plans against (`reference`).
+
+pub mod ocp;
+pub mod qp;
+pub mod racing_line;
+pub mod reference;
+pub mod rti;
+pub mod settings;
+pub mod sqp;

@@ -105,7 +105,10 @@ impl<'a> Validator<'a> {
         } else {
             Err(self.invalid(
                 key,
-                format!("must have min < max, got min = {} and max = {}", r.min, r.max),
+                format!(
+                    "must have min < max, got min = {} and max = {}",
+                    r.min, r.max
+                ),
             ))
         }
     }
@@ -182,7 +185,10 @@ impl VehicleConfig {
         if l.tau_brake_f.max > 0.0 {
             return Err(v.invalid(
                 "limits.front_brake_torque_nm.max",
-                format!("must be ≤ 0 (a brake only decelerates), got {}", l.tau_brake_f.max),
+                format!(
+                    "must be ≤ 0 (a brake only decelerates), got {}",
+                    l.tau_brake_f.max
+                ),
             ));
         }
         for (key, r) in [
@@ -272,7 +278,10 @@ mod tests {
     #[test]
     fn non_finite_value_is_refused() {
         let e = vehicle_err(|s| s.replace("cg_height_m = 0.45", "cg_height_m = nan"));
-        assert!(e.contains("chassis.cg_height_m") && e.contains("finite"), "{e}");
+        assert!(
+            e.contains("chassis.cg_height_m") && e.contains("finite"),
+            "{e}"
+        );
         let e = vehicle_err(|s| s.replace("yaw_inertia_kgm2 = 3900.0", "yaw_inertia_kgm2 = inf"));
         assert!(e.contains("chassis.yaw_inertia_kgm2"), "{e}");
     }
@@ -285,7 +294,10 @@ mod tests {
                 "steer_rad = { min = 0.5, max = -0.5 }",
             )
         });
-        assert!(e.contains("limits.steer_rad") && e.contains("min < max"), "{e}");
+        assert!(
+            e.contains("limits.steer_rad") && e.contains("min < max"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -324,7 +336,10 @@ mod tests {
     #[test]
     fn non_positive_stiffness_is_refused() {
         let e = tires_err(|s| s.replacen("stiffness_r_n = 290e3", "stiffness_r_n = -5.0", 1));
-        assert!(e.contains("mpc[5].stiffness_r_n") && e.contains("positive"), "{e}");
+        assert!(
+            e.contains("mpc[5].stiffness_r_n") && e.contains("positive"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -4,10 +4,14 @@
 
 pub mod config;
 pub mod params;
+pub mod scenario;
 pub mod tire;
+pub mod track;
 pub mod trapezoid;
 pub mod vehicle;
 
 pub use config::{ConfigError, VehicleConfig};
 pub use params::{ActuatorLimits, Range, TireParams, TireSets, Vehicle};
+pub use scenario::{Patch, Scenario};
+pub use track::{Path, Pose, Projection, Segment, Track};
 pub use vehicle::{NU, NX};

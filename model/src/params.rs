@@ -130,7 +130,12 @@ pub struct TireParams {
 impl TireParams {
     /// Parameters from the paper's order `(μ_f, μ_r, C_f, C_r)`.
     pub const fn new(mu_f: f64, mu_r: f64, c_f: f64, c_r: f64) -> Self {
-        Self { mu_f, mu_r, c_f, c_r }
+        Self {
+            mu_f,
+            mu_r,
+            c_f,
+            c_r,
+        }
     }
 
     /// The parameters in the paper's order `(μ_f, μ_r, C_f, C_r)`.

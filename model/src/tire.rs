@@ -69,14 +69,29 @@ pub fn total_force<D: Scalar>(sigma: D, c: f64, f_max: D) -> D {
 /// - `fz`: front normal load [N] (clamped at 0: a lifted wheel has no grip);
 /// - `tau_brake`: front brake torque at the wheels `τ_brakes,f ≤ 0` [N m];
 /// - `r_w`: wheel radius [m]; `mu`, `c`: `μ_f` [-], `C_f` [N].
-pub fn front<D: Scalar>(tan_alpha: D, fz: D, tau_brake: D, r_w: f64, mu: f64, c: f64) -> AxleForce<D> {
+pub fn front<D: Scalar>(
+    tan_alpha: D,
+    fz: D,
+    tau_brake: D,
+    r_w: f64,
+    mu: f64,
+    c: f64,
+) -> AxleForce<D> {
     let fz = if fz.re() > 0.0 { fz } else { D::zero() };
     let grip = fz * mu;
     // A locked wheel transmits no more than the road can take.
     let requested = tau_brake / r_w;
-    let fx = if requested.re() > -grip.re() { requested } else { -grip };
+    let fx = if requested.re() > -grip.re() {
+        requested
+    } else {
+        -grip
+    };
     let room = grip * grip - fx * fx;
-    let f_max = if room.re() > 0.0 { room.sqrt() } else { D::zero() };
+    let f_max = if room.re() > 0.0 {
+        room.sqrt()
+    } else {
+        D::zero()
+    };
     let sigma = total_slip(tan_alpha, D::zero());
     AxleForce {
         fx,
@@ -156,7 +171,10 @@ mod tests {
             |s: Dual64| total_force(s, C, Dual64::from(f_max)),
             s_slip * (1.0 - 1e-7),
         );
-        assert!(slope.abs() < 1e-3 * C, "slope just below sigma_slip: {slope}");
+        assert!(
+            slope.abs() < 1e-3 * C,
+            "slope just below sigma_slip: {slope}"
+        );
     }
 
     #[test]

@@ -17,9 +17,9 @@
 use std::f64::consts::{PI, TAU};
 
 /// Sample spacing [m] requested for the oval's centerline; the actual spacing is `L / n`
-/// with `n = ⌈L / 0.25⌉`, here 2406 samples of ≈ 0.24993 m. Dense enough that
-/// piecewise-linear curvature is exact on the oval's pieces and the projection's Newton
-/// iteration starts within a quarter metre of its answer from the nearest sample.
+/// with `n = ⌈L / 0.25⌉`, here 2406 samples of ≈ 0.24993 m. Dense enough that the
+/// interpolation is exact to ≈ 1e-6 m even across a kink of `κ(s)` (module docs), and that the
+/// global projection's Newton iteration starts within an eighth of a metre of its answer.
 pub const DEFAULT_SAMPLE_DS_M: f64 = 0.25;
 
 /// Half-width of the oval [m]: the centre of gravity is off track beyond `|n| > 6 m`.
@@ -203,7 +203,9 @@ pub enum PathError {
     #[error("{what} {index} is not finite")]
     NonFinite { what: &'static str, index: usize },
     /// Consecutive samples are not one grid step `L / n` apart (within 1%).
-    #[error("samples {index} and the next are {chord_m} m apart, expected ≈ {ds_m} m (uniform arc-length grid)")]
+    #[error(
+        "samples {index} and the next are {chord_m} m apart, expected ≈ {ds_m} m (uniform arc-length grid)"
+    )]
     NonUniform {
         index: usize,
         chord_m: f64,
@@ -234,6 +236,10 @@ const PROJECT_MAX_ITER: usize = 16;
 const PROJECT_TOL_M: f64 = 1e-10;
 /// How far [m] the local search may move from the hint before the global search takes over.
 const PROJECT_WINDOW_M: f64 = 10.0;
+/// Largest `|n|` [m] the local search may return: a hint on a neighbouring branch of the path
+/// (the other straight of the oval) also has a foot point, far to the side; the global search
+/// settles such cases.
+const PROJECT_LOCAL_MAX_N_M: f64 = 25.0;
 /// Smallest `1 − κ n` accepted: beyond the centre of curvature the foot point is ambiguous.
 const PROJECT_MIN_METRIC: f64 = 0.05;
 
@@ -269,7 +275,7 @@ impl Path {
         let n = ((length / sample_ds).ceil() as usize).max(3);
         let ds = length / n as f64;
 
-        // March through the segments, splitting each sample interval at segment ends.
+        // March through the segments sample by sample.
         let mut samples = Vec::with_capacity(n + 1);
         let (k0, _) = segments[0].kappa_ends();
         samples.push(PathSample {
@@ -281,24 +287,40 @@ impl Path {
         let mut seg = 0;
         let mut seg_start_s = 0.0;
         let mut seg_start_pose = start;
+        // Offset of the previous sample in the current segment, if it lies in it.
+        let mut prev_t: Option<f64> = Some(0.0);
         for i in 1..n {
             let s_i = i as f64 * ds;
             while seg + 1 < segments.len() && s_i >= seg_start_s + segments[seg].length() {
                 seg_start_pose = segments[seg].advance(seg_start_pose, segments[seg].length());
                 seg_start_s += segments[seg].length();
                 seg += 1;
+                prev_t = None;
             }
-            // Integrating from the segment start (panels of ≤ sample_ds) keeps the rounding
-            // from accumulating over the lap.
+            let sg = &segments[seg];
             let t = s_i - seg_start_s;
-            let p = segments[seg].advance(seg_start_pose, t);
-            let (ka, kb) = segments[seg].kappa_ends();
-            let kappa = ka + (kb - ka) * (t / segments[seg].length());
+            let (ka, kb) = sg.kappa_ends();
+            let q = (kb - ka) / sg.length();
+            // Heading from the segment start (exact); position from the previous sample in the
+            // segment, or from the segment start for the first sample after a segment end.
+            let psi = seg_start_pose.psi + ka * t + 0.5 * q * t * t;
+            let (x, y) = match prev_t {
+                Some(t0) => {
+                    let prev = samples[samples.len() - 1];
+                    let (dx, dy) = clothoid_chord(prev.psi, ka + q * t0, q, t - t0);
+                    (prev.x + dx, prev.y + dy)
+                }
+                None => {
+                    let p = sg.advance(seg_start_pose, t);
+                    (p.x, p.y)
+                }
+            };
+            prev_t = Some(t);
             samples.push(PathSample {
-                x: p.x,
-                y: p.y,
-                psi: p.psi,
-                kappa,
+                x,
+                y,
+                psi,
+                kappa: ka + q * t,
             });
         }
         let closing_turn = TAU * (turn / TAU).round();
@@ -550,15 +572,17 @@ impl Path {
     /// the path's normal passes through the point.
     ///
     /// With a `hint_s` [m] (e.g. the previous answer), Newton's method runs from the hint and
-    /// is accepted if it converges within 10 m of it; otherwise, or without a hint, the
-    /// nearest sample over the whole lap seeds the same iteration. Local search is O(1), the
-    /// global search O(n); neither allocates. Newton uses the exact derivative
-    /// `d/ds[(P − c(s))·t(s)] = −(1 − κ n)`, so the answer is converged to ≈ 1e-10 m. Points
-    /// beyond the centre of curvature (`1 − κ n ≤ 0.05`) have no well-defined foot there and get
-    /// the nearest sample's `s` if no other foot is found.
+    /// is accepted if it converges within 10 m of it and within 25 m of the path; otherwise, or
+    /// without a hint, the nearest sample over the whole lap seeds the same iteration. Local
+    /// search is O(1), the global search O(n) (a few µs on the oval); neither allocates. Newton
+    /// uses the exact derivative `d/ds[(P − c(s))·t(s)] = −(1 − κ n)`, so the answer is
+    /// converged to ≈ 1e-10 m, and `project(pose(s, n))` returns `(s, n)`. Points beyond the
+    /// centre of curvature (`1 − κ n ≤ 0.05`) have no well-defined foot there and get the
+    /// nearest sample's `s` if no other foot is found.
     pub fn project(&self, x: f64, y: f64, hint_s: Option<f64>) -> Projection {
         if let Some(hint) = hint_s.filter(|h| h.is_finite())
             && let Some(p) = self.newton(x, y, hint, Some(PROJECT_WINDOW_M))
+            && p.n.abs() <= PROJECT_LOCAL_MAX_N_M
         {
             return p;
         }
@@ -598,10 +622,7 @@ impl Path {
                 return None;
             }
             if along.abs() < PROJECT_TOL_M {
-                return Some(Projection {
-                    s: self.wrap(s),
-                    n,
-                });
+                return Some(Projection { s: self.wrap(s), n });
             }
             s += along / metric;
             if window.is_some_and(|w| (s - s0).abs() > w) {
@@ -730,8 +751,8 @@ impl PeriodicSpline {
 
 /// Second derivatives of the periodic cubic spline through values `p` (length `m + 1`,
 /// `p_m = p_0`) with piece lengths `h` (length `m`): the cyclic tridiagonal system
-/// `h_{i−1} M_{i−1} + 2(h_{i−1} + h_i) M_i + h_i M_{i+1} = 6(Δ_i − Δ_{i−1})`, `Δ_i = (p_{i+1} − p_i)/h_i`,
-/// solved by the Sherman–Morrison form of the Thomas algorithm.
+/// `h_{i−1} M_{i−1} + 2(h_{i−1} + h_i) M_i + h_i M_{i+1} = 6(Δ_i − Δ_{i−1})`,
+/// `Δ_i = (p_{i+1} − p_i)/h_i`, solved by the Sherman–Morrison form of the Thomas algorithm.
 fn periodic_second_derivatives(p: &[f64], h: &[f64]) -> Vec<f64> {
     let m = h.len();
     let slope = |i: usize| (p[i + 1] - p[i]) / h[i];
@@ -791,8 +812,9 @@ impl Track {
     /// of π − 0.625 rad → clothoid 25 m (1/40 → 0), twice. Lap [`OVAL_LAP_M`] ≈ 601.327 m,
     /// half-width 6 m, samples every ≈ 0.25 m.
     pub fn oval() -> Self {
-        let centerline = Path::from_segments(Pose::default(), &oval_segments(), DEFAULT_SAMPLE_DS_M)
-            .expect("the oval closes (tested)");
+        let centerline =
+            Path::from_segments(Pose::default(), &oval_segments(), DEFAULT_SAMPLE_DS_M)
+                .expect("the oval closes (tested)");
         Self {
             centerline,
             half_width_m: OVAL_HALF_WIDTH_M,
@@ -835,4 +857,270 @@ pub fn oval_segments() -> [Segment; 8] {
     [
         straight, turn[0], turn[1], turn[2], straight, turn[0], turn[1], turn[2],
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+
+    #[test]
+    fn oval_segments_close_the_loop() {
+        let end = segments_end_pose(Pose::default(), &oval_segments());
+        assert!(end.x.abs() < 1e-9 && end.y.abs() < 1e-9, "end at {end:?}");
+        assert!((end.psi - TAU).abs() < 1e-12, "heading gained {}", end.psi);
+        // The first turn ends heading west, 2 (R + clothoid offset) north of the start line.
+        let half = segments_end_pose(Pose::default(), &oval_segments()[..4]);
+        assert!((half.psi - PI).abs() < 1e-12 && (half.x - OVAL_STRAIGHT_M).abs() < 1e-9);
+    }
+
+    #[test]
+    fn oval_lap_length_is_exact() {
+        let track = Track::oval();
+        let sum: f64 = oval_segments().iter().map(Segment::length).sum();
+        assert!((sum - OVAL_LAP_M).abs() < 1e-12);
+        assert!(
+            (track.lap_length() - 601.327_412_287).abs() < 1e-8,
+            "{}",
+            track.lap_length()
+        );
+        assert_eq!(track.centerline.num_samples(), 2406);
+        assert!((track.centerline.total_turn() - TAU).abs() < 1e-12);
+    }
+
+    #[test]
+    fn oval_path_closes_and_is_continuous_at_the_wrap() {
+        let c = Track::oval().centerline;
+        let l = c.length();
+        let (x0, y0) = c.point(0.0);
+        let (xe, ye) = c.point(l - 1e-9);
+        assert!((x0.hypot(y0)) < 1e-12);
+        assert!(
+            (xe - x0).hypot(ye - y0) < 1e-8,
+            "gap {}",
+            (xe - x0).hypot(ye - y0)
+        );
+        assert!((c.heading(l - 1e-9) - TAU).abs() < 1e-9);
+        assert_eq!(c.heading(l), c.heading(0.0));
+        assert_eq!(c.point(-1.0), c.point(l - 1.0));
+        assert_eq!(c.point(l + 3.0), c.point(3.0));
+    }
+
+    #[test]
+    fn oval_samples_match_the_segments_exactly() {
+        let c = Track::oval().centerline;
+        let segs = oval_segments();
+        // Anywhere, including inside intervals that hold a curvature kink.
+        let mut s0 = 0.0;
+        let mut start = Pose::default();
+        for seg in &segs {
+            for f in [0.0, 0.013, 0.31, 0.5, 0.77, 0.999] {
+                let t = f * seg.length();
+                let exact = seg.advance(start, t);
+                let (x, y) = c.point(s0 + t);
+                assert!((x - exact.x).hypot(y - exact.y) < 1e-6, "at s = {}", s0 + t);
+                let dpsi = wrap_to_pi(c.heading(s0 + t) - exact.psi);
+                assert!(dpsi.abs() < 1e-4, "heading at s = {}: {dpsi}", s0 + t);
+            }
+            start = seg.advance(start, seg.length());
+            s0 += seg.length();
+        }
+    }
+
+    #[test]
+    fn oval_curvature_is_continuous_and_has_the_right_pieces() {
+        let c = Track::oval().centerline;
+        let max_jump = (0..c.num_samples())
+            .map(|i| (c.sample((i + 1) % c.num_samples()).kappa - c.sample(i).kappa).abs())
+            .fold(0.0, f64::max);
+        // One sample step of the clothoid's curvature rate (1/40 over 25 m).
+        assert!(
+            max_jump <= 0.025 / 25.0 * c.sample_ds() + 1e-12,
+            "{max_jump}"
+        );
+        assert_eq!(c.kappa(75.0), 0.0);
+        assert!((c.kappa(150.0 + 12.5) - 0.0125).abs() < 1e-9);
+        assert!((c.kappa(225.0) - 0.025).abs() < 1e-15);
+        assert!((c.kappa(OVAL_LAP_M - 12.5) - 0.0125).abs() < 1e-9);
+        // Point and heading are continuous across every sample boundary.
+        for i in 0..c.num_samples() {
+            let s = i as f64 * c.sample_ds();
+            let (a, b) = (c.point(s - 1e-9), c.point(s + 1e-9));
+            assert!(
+                (a.0 - b.0).hypot(a.1 - b.1) < 1e-8,
+                "point jump at sample {i}"
+            );
+            if i > 0 {
+                assert!((c.heading(s - 1e-9) - c.heading(s + 1e-9)).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn heading_is_the_direction_of_the_path() {
+        let c = Track::oval().centerline;
+        let h = 1e-4;
+        for s in [10.0, 160.0, 200.0, 287.0, 400.0, 590.0, 601.0] {
+            let (a, b) = (c.point(s - h), c.point(s + h));
+            let dir = (b.1 - a.1).atan2(b.0 - a.0);
+            assert!(wrap_to_pi(dir - c.heading(s)).abs() < 1e-6, "s = {s}");
+        }
+    }
+
+    fn assert_round_trips(c: &Path, rng: &mut StdRng, n_max: f64, cases: usize) {
+        let l = c.length();
+        for k in 0..cases {
+            let s = match k % 4 {
+                0 => rng.random_range(0.0..l),
+                1 => l - rng.random_range(0.0..1.0),
+                2 => rng.random_range(0.0..1.0),
+                _ => (k % 7) as f64 * c.sample_ds() + rng.random_range(-1e-9..1e-9),
+            };
+            let s = c.wrap(s);
+            let n = rng.random_range(-n_max..n_max);
+            let p = c.pose(s, n);
+            let hints = [
+                None,
+                Some(s),
+                Some(s + rng.random_range(-3.0..3.0)),
+                Some(s + 0.5 * l),
+                Some(s - l),
+                Some(f64::NAN),
+            ];
+            for hint in hints {
+                let q = c.project(p.x, p.y, hint);
+                let ds = c.s_diff(q.s, s);
+                assert!(
+                    ds.abs() < 1e-8 && (q.n - n).abs() < 1e-8,
+                    "s = {s}, n = {n}, hint {hint:?}: got {q:?} (ds {ds:e})"
+                );
+                assert!((0.0..l).contains(&q.s));
+            }
+        }
+    }
+
+    #[test]
+    fn projection_round_trips_on_the_oval() {
+        let c = Track::oval().centerline;
+        let mut rng = StdRng::seed_from_u64(7);
+        assert_round_trips(&c, &mut rng, OVAL_HALF_WIDTH_M, 2000);
+    }
+
+    #[test]
+    fn frenet_reports_the_course_relative_to_the_path() {
+        let c = Track::oval().centerline;
+        let p = c.pose(600.5, 2.0);
+        let (s, n, dphi) = c.frenet(p.x, p.y, 0.1 + TAU, Some(3.0));
+        assert!((s - 600.5).abs() < 1e-8 && (n - 2.0).abs() < 1e-8);
+        assert!(
+            (dphi - (0.1 - wrap_to_pi(c.heading(600.5)))).abs() < 1e-9,
+            "{dphi}"
+        );
+        let p = c.pose(225.0, -1.0);
+        let (_, _, dphi) = c.frenet(p.x, p.y, p.psi - 0.2, None);
+        assert!((dphi + 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn segments_that_do_not_close_are_refused() {
+        let segs = [
+            Segment::Straight { length: 10.0 },
+            Segment::Arc {
+                length: 5.0,
+                kappa: 0.1,
+            },
+        ];
+        let e = Path::from_segments(Pose::default(), &segs, 0.25).unwrap_err();
+        assert!(matches!(e, PathError::NotClosed { .. }), "{e}");
+        let e = Path::from_segments(Pose::default(), &oval_segments(), 0.0).unwrap_err();
+        assert_eq!(e, PathError::BadSampleSpacing(0.0));
+        let bad = [Segment::Straight { length: -1.0 }];
+        assert!(matches!(
+            Path::from_segments(Pose::default(), &bad, 0.25),
+            Err(PathError::BadSegment { index: 0, .. })
+        ));
+    }
+
+    fn circle_points(r: f64, m: usize, cx: f64, cy: f64) -> Vec<(f64, f64)> {
+        (0..m)
+            .map(|i| {
+                let a = TAU * i as f64 / m as f64;
+                (cx + r * a.sin(), cy - r * a.cos())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn spline_through_a_circle_recovers_its_curvature_and_closes() {
+        let r = 40.0;
+        let c = Path::from_points_periodic(&circle_points(r, 120, 5.0, 40.0), 0.25).unwrap();
+        assert!(
+            (c.length() - TAU * r).abs() < 1e-4 * TAU * r,
+            "L = {}",
+            c.length()
+        );
+        assert!((c.total_turn() - TAU).abs() < 1e-12);
+        let kmax = (0..c.num_samples())
+            .map(|i| (c.sample(i).kappa - 1.0 / r).abs())
+            .fold(0.0, f64::max);
+        assert!(kmax < 1e-3 / r, "max |κ − 1/R| = {kmax}");
+        // Exactly closed: the path at L⁻ meets the first point.
+        let (x0, y0) = c.point(0.0);
+        let (xe, ye) = c.point(c.length() - 1e-9);
+        assert!((x0 - 5.0).abs() < 1e-12 && y0.abs() < 1e-12);
+        assert!((xe - x0).hypot(ye - y0) < 1e-8);
+        // On the circle everywhere, and projection round-trips.
+        for k in 0..200 {
+            let (x, y) = c.point(k as f64 * 1.2345);
+            assert!(((x - 5.0).hypot(y - 40.0) - r).abs() < 1e-4);
+        }
+        let mut rng = StdRng::seed_from_u64(3);
+        assert_round_trips(&c, &mut rng, 6.0, 400);
+    }
+
+    #[test]
+    fn spline_through_a_clockwise_curve_turns_negative() {
+        let mut pts = circle_points(30.0, 50, 0.0, 30.0);
+        pts.reverse();
+        pts.push(pts[0]); // a repeated closing point is accepted
+        let c = Path::from_points_periodic(&pts, 0.5).unwrap();
+        assert!((c.total_turn() + TAU).abs() < 1e-12);
+        assert!(c.kappa(3.0) < 0.0);
+    }
+
+    #[test]
+    fn from_samples_rebuilds_a_path() {
+        let oval = Track::oval().centerline;
+        let n = 1200;
+        let l = oval.length();
+        let samples: Vec<PathSample> = (0..n)
+            .map(|i| {
+                let s = i as f64 * l / n as f64;
+                let (x, y) = oval.point(s);
+                // Headings wrapped to (−π, π]: the constructor unwraps them.
+                let psi = wrap_to_pi(oval.heading(s));
+                PathSample {
+                    x,
+                    y,
+                    psi,
+                    kappa: oval.kappa(s),
+                }
+            })
+            .collect();
+        let c = Path::from_samples(l, &samples).unwrap();
+        assert!((c.total_turn() - TAU).abs() < 1e-12);
+        for s in [1.0, 151.3, 280.0, 477.7, 600.9] {
+            let (a, b) = (c.point(s), oval.point(s));
+            assert!((a.0 - b.0).hypot(a.1 - b.1) < 1e-5, "s = {s}");
+        }
+        let e = Path::from_samples(l * 1.1, &samples).unwrap_err();
+        assert!(matches!(e, PathError::NonUniform { .. }), "{e}");
+    }
+
+    #[test]
+    fn off_track_beyond_the_half_width() {
+        let t = Track::oval();
+        assert!(!t.is_off_track(6.0) && !t.is_off_track(-5.99));
+        assert!(t.is_off_track(6.01) && t.is_off_track(-6.5));
+    }
 }

@@ -93,10 +93,24 @@ pub fn axle_loads<D: Scalar>(veh: &Vehicle, d_fz: D) -> (D, D) {
 
 /// Tire forces at chassis state `x` (only `r, v, β, ω_r, ΔF_z` are read) and control `u`.
 pub fn forces<D: Scalar>(veh: &Vehicle, x: &[D; NX], u: &[D; NU], theta: &TireParams) -> Forces<D> {
-    let s = slips(veh, x[ix::R], x[ix::V], x[ix::BETA], x[ix::OMEGA_R], u[iu::DELTA]);
+    let s = slips(
+        veh,
+        x[ix::R],
+        x[ix::V],
+        x[ix::BETA],
+        x[ix::OMEGA_R],
+        u[iu::DELTA],
+    );
     let (fzf, fzr) = axle_loads(veh, x[ix::D_FZ]);
     Forces {
-        front: tire::front(s.tan_alpha_f, fzf, u[iu::TAU_BF], veh.r_w, theta.mu_f, theta.c_f),
+        front: tire::front(
+            s.tan_alpha_f,
+            fzf,
+            u[iu::TAU_BF],
+            veh.r_w,
+            theta.mu_f,
+            theta.c_f,
+        ),
         rear: tire::rear(s.tan_alpha_r, s.kappa_r, fzr, theta.mu_r, theta.c_r),
     }
 }
@@ -161,6 +175,42 @@ pub fn path_derivative<D: Scalar>(
     xp
 }
 
+/// Adhesion margins `(σ_f² − σ_slip,f², σ_r² − σ_slip,r²)` [-]: negative while both axles
+/// grip, positive once a tire slides fully. Squared so the front's `σ_f = |tan α_f|` is smooth
+/// at zero slip. The racing line constrains these to be ≤ 0 (DESIGN.md §3).
+pub fn adhesion<D: Scalar>(veh: &Vehicle, x: &[D; NX], u: &[D; NU], theta: &TireParams) -> [D; 2] {
+    let s = slips(
+        veh,
+        x[ix::R],
+        x[ix::V],
+        x[ix::BETA],
+        x[ix::OMEGA_R],
+        u[iu::DELTA],
+    );
+    let (fzf, fzr) = axle_loads(veh, x[ix::D_FZ]);
+    let (fzf, fzr) = (clamp_load(fzf), clamp_load(fzr));
+    let grip_f = fzf * theta.mu_f;
+    let fxf = u[iu::TAU_BF] / veh.r_w;
+    let room = grip_f * grip_f - fxf * fxf;
+    let slip_f = tire::sliding_threshold(
+        if room.re() > 0.0 {
+            room.sqrt()
+        } else {
+            D::zero()
+        },
+        theta.c_f,
+    );
+    let slip_r = tire::sliding_threshold(fzr * theta.mu_r, theta.c_r);
+    [
+        s.tan_alpha_f * s.tan_alpha_f - slip_f * slip_f,
+        s.tan_alpha_r * s.tan_alpha_r + s.kappa_r * s.kappa_r - slip_r * slip_r,
+    ]
+}
+
+fn clamp_load<D: Scalar>(fz: D) -> D {
+    if fz.re() > 0.0 { fz } else { D::zero() }
+}
+
 /// The plant's split of the combined rear torque into `(τ_engine ≥ 0, τ_brakes,r ≤ 0)` [N m].
 pub fn split_rear_torque(tau_comb_r: f64) -> (f64, f64) {
     (tau_comb_r.max(0.0), tau_comb_r.min(0.0))
@@ -173,7 +223,10 @@ mod tests {
     use crate::params::TireSets;
 
     fn setup() -> (Vehicle, TireParams) {
-        (VehicleConfig::builtin().chassis, TireSets::builtin().nominal)
+        (
+            VehicleConfig::builtin().chassis,
+            TireSets::builtin().nominal,
+        )
     }
 
     #[test]

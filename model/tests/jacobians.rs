@@ -12,9 +12,9 @@ use rand::{RngExt, SeedableRng};
 fn random_case(rng: &mut StdRng, veh: &Vehicle) -> ([f64; NX], [f64; NU], TireParams, f64) {
     let v = rng.random_range(8.0..40.0);
     let slip_ratio = match rng.random_range(0..4) {
-        0 => rng.random_range(-0.02..0.02),  // rolling
-        1 => rng.random_range(0.05..0.6),    // wheelspin
-        2 => rng.random_range(-0.9..-0.05),  // rear braking towards lock
+        0 => rng.random_range(-0.02..0.02), // rolling
+        1 => rng.random_range(0.05..0.6),   // wheelspin
+        2 => rng.random_range(-0.9..-0.05), // rear braking towards lock
         _ => rng.random_range(-0.2..0.2),
     };
     let x = [
@@ -30,7 +30,11 @@ fn random_case(rng: &mut StdRng, veh: &Vehicle) -> ([f64; NX], [f64; NU], TirePa
     let u = [
         rng.random_range(-0.5..0.5),
         rng.random_range(-4000.0..3500.0),
-        if rng.random_bool(0.3) { 0.0 } else { rng.random_range(-3000.0..0.0) },
+        if rng.random_bool(0.3) {
+            0.0
+        } else {
+            rng.random_range(-3000.0..0.0)
+        },
     ];
     let theta = if rng.random_bool(0.5) {
         TireParams::new(1.02, 1.08, 115e3, 280e3)
@@ -71,7 +75,11 @@ fn node_jacobian_matches_central_differences() {
             let h = step(if j < NX { x[j] } else { u[j - NX] });
             let eval = |d: f64| {
                 let (mut xx, mut uu) = (x, u);
-                if j < NX { xx[j] += d } else { uu[j - NX] += d }
+                if j < NX {
+                    xx[j] += d
+                } else {
+                    uu[j - NX] += d
+                }
                 path_derivative(&veh, &xx, &uu, &theta, kappa)
             };
             let (fp, fm) = (eval(h), eval(-h));
@@ -141,7 +149,13 @@ fn jacobian_is_finite_at_zero_slip() {
     let veh = VehicleConfig::builtin().chassis;
     let v = 20.0;
     let x = [0.0, v, 0.0, v / veh.r_w, 0.0, 0.0, 0.0, 0.0];
-    let lin = linearize_node(&veh, &x, &[0.0; NU], &TireParams::new(1.02, 1.08, 115e3, 280e3), 0.0);
+    let lin = linearize_node(
+        &veh,
+        &x,
+        &[0.0; NU],
+        &TireParams::new(1.02, 1.08, 115e3, 280e3),
+        0.0,
+    );
     assert!(lin.jac.iter().all(|j| j.is_finite()));
     // d(r')/d(delta) = a C_f / (I_z s_dot): the front tire's stiffness acting through the arm a.
     let expect = veh.a * 115e3 / veh.i_z / v;

@@ -14,7 +14,9 @@
 
 pub mod args;
 pub mod model;
+pub mod racing_line;
 pub mod tire_curves;
+pub mod track;
 
 use clap::Subcommand;
 
@@ -26,6 +28,10 @@ pub enum Command {
     Model(model::Command),
     /// Plot the front lateral tire force over slip angle for several θ (paper Fig. 3).
     TireCurves(tire_curves::Args),
+    /// Draw the oval track, its edges and a scenario's friction patches.
+    Track(track::Args),
+    /// Compute the offline minimum-time racing line and write the reference file.
+    RacingLine(racing_line::Args),
 }
 
 impl Command {
@@ -34,6 +40,8 @@ impl Command {
         match self {
             Self::Model(c) => c.run(),
             Self::TireCurves(a) => tire_curves::run(a),
+            Self::Track(a) => track::run(a),
+            Self::RacingLine(a) => racing_line::run(a),
         }
     }
 }

@@ -30,7 +30,7 @@ pub struct Args {
 pub const ALPHA_MAX_RAD: f64 = 0.3;
 
 /// Number of points per curve (odd, so that α = 0 is one of them).
-pub const POINTS: usize = 601;
+pub const POINTS: usize = 241;
 
 /// The plant's tire parameters on the wet patch of the `wet` scenario
 /// (config/scenarios/wet.toml, DESIGN.md §2).
@@ -39,7 +39,7 @@ pub const WET: TireParams = TireParams::new(0.75, 0.75, 95e3, 250e3);
 /// One curve: which θ, and `F_yf` [N] at each slip angle `α` [rad].
 #[derive(Clone, Debug, PartialEq)]
 pub struct TireCurve {
-    /// Legend text, e.g. `θ¹ (μ_f 0.70, C_f 80 kN)`.
+    /// Legend text, e.g. `θ¹: μ_f = 0.70, C_f = 80 kN`.
     pub label: String,
     /// The parameters the curve is drawn for.
     pub theta: TireParams,
@@ -56,17 +56,21 @@ pub fn front_lateral_force(veh: &Vehicle, theta: &TireParams, fz: f64, alpha: f6
 /// each at the static front load `F_nom,zf`.
 pub fn curves(veh: &Vehicle, sets: &TireSets) -> Vec<TireCurve> {
     const SUP: [&str; 10] = ["⁰", "¹", "²", "³", "⁴", "⁵", "⁶", "⁷", "⁸", "⁹"];
-    let describe = |t: &TireParams| format!("(μ_f {:.2}, C_f {:.0} kN)", t.mu_f, t.c_f / 1e3);
-    let mut named = vec![(format!("θ̄ nominal {}", describe(&sets.nominal)), sets.nominal)];
+    let describe = |t: &TireParams| format!("μ_f = {:.2}, C_f = {} kN", t.mu_f, t.c_f / 1e3);
+    // θ̄ = θ⁰ (Table I); a combining macron does not render in plotters' text, so θ⁰ it is.
+    let mut named = vec![(
+        format!("θ⁰ nominal: {}", describe(&sets.nominal)),
+        sets.nominal,
+    )];
     for (i, t) in sets.analysis.iter().enumerate() {
         let sup: String = (i + 1)
             .to_string()
             .bytes()
             .map(|d| SUP[usize::from(d - b'0')])
             .collect();
-        named.push((format!("θ{sup} {}", describe(t)), *t));
+        named.push((format!("θ{sup}: {}", describe(t)), *t));
     }
-    named.push((format!("wet patch {}", describe(&WET)), WET));
+    named.push((format!("wet patch: {}", describe(&WET)), WET));
     let fz = veh.f_nom_zf();
     named
         .into_iter()
@@ -89,7 +93,7 @@ pub fn curves(veh: &Vehicle, sets: &TireSets) -> Vec<TireCurve> {
 /// The chart of [`curves`], forces in kN.
 pub fn chart(veh: &Vehicle, curves: &[TireCurve]) -> LineChart {
     let mut chart = LineChart::new(format!(
-        "Front tire lateral force at the static load F_z,f = {:.0} N",
+        "Front tire lateral force F_yf at the static front load F_zf = {:.0} N",
         veh.f_nom_zf()
     ))
     .x_axis("slip angle α", "rad")
@@ -100,8 +104,8 @@ pub fn chart(veh: &Vehicle, curves: &[TireCurve]) -> LineChart {
     for (i, c) in curves.iter().enumerate() {
         let s = Series::new(&c.label, c.points.iter().map(|&(a, f)| (a, f / 1e3)));
         chart.push(match i {
-            0 => s.color(RGBColor(0, 0, 0)).width(3),
-            i if i == last => s.dashed().width(3),
+            0 => s.color(RGBColor(0, 0, 0)),
+            i if i == last => s.dashed(),
             _ => s,
         });
     }
@@ -132,8 +136,8 @@ mod tests {
         let veh = model::VehicleConfig::builtin().chassis;
         let c = curves(&veh, &TireSets::builtin());
         assert_eq!(c.len(), 7);
-        assert!(c[0].label.starts_with("θ̄"), "{}", c[0].label);
-        assert!(c[1].label.starts_with("θ¹ (μ_f 0.70, C_f 80 kN)"), "{}", c[1].label);
+        assert!(c[0].label.starts_with("θ⁰ nominal"), "{}", c[0].label);
+        assert_eq!(c[1].label, "θ¹: μ_f = 0.70, C_f = 80 kN");
         assert!(c[6].label.starts_with("wet"), "{}", c[6].label);
         assert!(c.iter().all(|c| c.points.len() == POINTS));
         assert_eq!(c[0].points[POINTS / 2], (0.0, 0.0));

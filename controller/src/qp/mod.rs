@@ -20,7 +20,8 @@
 //!    + ½ h_xi Δξ² + g_xi Δξ + Σ_i ½ h_y Δy_i² + g_y,i Δy_i
 //! s.t. for every chain i and interval k (NX rows):
 //!        A Δx^i_k + C Δx^i_{k+1} + B Δū_k + D Δū_{k+1} + Bn Δx̄_k + Dn Δx̄_{k+1} = dyn_rhs
-//!        (Bn, Dn couple a particle to the nominal through its feedback law; zero for i = 0)
+//!        (Bn, Dn couple a particle to the nominal through its feedback law; zero for i = 0 —
+//!        were they not, for i = 0 they would add to A and C, since x̄ = x⁰)
 //!      node 0: Δx^i_0 = 0, Δū_0 = 0                              (InitialNode::Fixed)
 //!          or  Δx̄_N − Δx̄_0 = link_x (t row: Δx̄_0[t] = link_x[t]),
 //!              Δū_N − Δū_0 = link_u                                (InitialNode::Periodic)
@@ -33,6 +34,7 @@
 //! Bounds may be infinite (`f64::INFINITY`) for one-sided rows.
 
 pub mod clarabel;
+pub mod kkt;
 
 use model::{NU, NX};
 use nalgebra::{SMatrix, SVector};
@@ -97,10 +99,14 @@ impl QpDims {
     /// Check the dimensions are usable.
     pub fn validate(&self) -> Result<(), SetupError> {
         if self.horizon == 0 {
-            return Err(SetupError::Dimension { what: "horizon must be ≥ 1" });
+            return Err(SetupError::Dimension {
+                what: "horizon must be ≥ 1",
+            });
         }
         if self.initial == InitialNode::Periodic && self.particles > 0 {
-            return Err(SetupError::Unsupported { what: "periodic problems have no particles" });
+            return Err(SetupError::Unsupported {
+                what: "periodic problems have no particles",
+            });
         }
         Ok(())
     }
@@ -154,7 +160,9 @@ pub struct NodeRow {
 pub struct CvarData {
     /// `Mα`, the weight of `Δξ` in the sum row.
     pub m_alpha: f64,
-    /// Index of the lateral deviation `e` in the state.
+    /// Index of the lateral deviation `e` in the state. Structural, like [`QpDims`]: a
+    /// backend fixes it at setup to [`MpcQp::new`]'s value (`ix::E`) and reports
+    /// [`QpStatus::InvalidData`] if it changes.
     pub e_index: usize,
     /// Right-hand sides of the `+Δe` rows, `[dims.cvar(i, k)]`.
     pub b_plus: Vec<f64>,
@@ -255,8 +263,17 @@ impl MpcQp {
                 && fin(d.dn.as_slice())
                 && fin(d.rhs.as_slice())
         }) && self.hx.iter().chain(&self.gx).all(|v| fin(v.as_slice()))
-            && self.hu.iter().chain(&self.hu_next).chain(&self.gu).all(|v| fin(v.as_slice()))
-            && self.u_lo.iter().chain(&self.u_hi).all(|v| no_nan(v.as_slice()))
+            && self
+                .hu
+                .iter()
+                .chain(&self.hu_next)
+                .chain(&self.gu)
+                .all(|v| fin(v.as_slice()))
+            && self
+                .u_lo
+                .iter()
+                .chain(&self.u_hi)
+                .all(|v| no_nan(v.as_slice()))
             && self.node_rows.iter().all(|r| {
                 fin(r.cx.as_slice()) && fin(r.cu.as_slice()) && !r.lo.is_nan() && !r.hi.is_nan()
             })
@@ -274,6 +291,9 @@ impl MpcQp {
 ///
 /// Multiplier signs: the Lagrangian is `cost + Σ λᵀ(rows − rhs) + Σ μ (row − bound)`, with a
 /// two-sided row's `μ` positive when its upper side is active and negative for the lower.
+/// The one-sided CVaR rows are read in `≤` form (`Δy_i ≥ y_lo_i` as `−Δy_i ≤ −y_lo_i`), so
+/// their multipliers are `≥ 0`. The node-0 rows of [`InitialNode::Fixed`] fix variables and
+/// carry no multiplier here; the periodic links do (`lambda_link_*`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct QpSolution {
     /// State steps, `[dims.node(i, k)]`.
@@ -293,7 +313,12 @@ pub struct QpSolution {
     pub mu_cvar_plus: Vec<f64>,
     pub mu_cvar_minus: Vec<f64>,
     pub mu_sum: f64,
+    /// Multipliers of `Δy_i ≥ y_lo_i` (`≥ 0`; Lagrangian term `μ_y,i (y_lo_i − Δy_i)`), `[i − 1]`.
     pub mu_y: Vec<f64>,
+    /// Periodic link multipliers, of the rows `Δx̄_N − Δx̄_0 − link_x` (`t` row:
+    /// `Δx̄_0[t] − link_x[t]`) and `Δū_N − Δū_0 − link_u`; zero for [`InitialNode::Fixed`].
+    pub lambda_link_x: VecX,
+    pub lambda_link_u: VecU,
     /// Objective value of the QP at the solution.
     pub objective: f64,
     /// Iterations the backend used.
@@ -316,6 +341,8 @@ impl QpSolution {
             mu_cvar_minus: vec![0.0; m * n],
             mu_sum: 0.0,
             mu_y: vec![0.0; m],
+            lambda_link_x: VecX::zeros(),
+            lambda_link_u: VecU::zeros(),
             objective: 0.0,
             iterations: 0,
         }
@@ -340,7 +367,9 @@ pub enum QpStatus {
     MaxTime = 5,
     /// The solver broke down numerically (factorization failure, NaN in an iterate).
     NumericalError = 6,
-    /// The problem data hold a NaN or an infinity where none is allowed.
+    /// The problem data hold a NaN or an infinity where none is allowed (a bound may be
+    /// infinite only on its own side: `lo < +∞`, `hi > −∞`), or do not match the dimensions
+    /// and structure the backend was set up for.
     InvalidData = 7,
 }
 
@@ -360,6 +389,9 @@ pub enum SetupError {
     /// The backend does not handle this kind of problem.
     #[error("not supported by this QP backend: {what}")]
     Unsupported { what: &'static str },
+    /// A backend setting is out of range.
+    #[error("bad QP backend setting: {what}")]
+    Settings { what: &'static str },
 }
 
 /// A QP solver for [`MpcQp`]: built once for fixed dimensions, then solves repeatedly.

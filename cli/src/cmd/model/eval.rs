@@ -44,8 +44,13 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = args.vehicle.load()?;
     let stdout = io::stdout().lock();
-    let summary = eval_stream(&cfg.chassis, io::stdin().lock(), stdout, io::stderr().lock())
-        .context("model eval: reading stdin or writing stdout")?;
+    let summary = eval_stream(
+        &cfg.chassis,
+        io::stdin().lock(),
+        stdout,
+        io::stderr().lock(),
+    )
+    .context("model eval: reading stdin or writing stdout")?;
     if summary.bad > 0 {
         bail!(
             "model eval: {} of {} cases were malformed (see the messages above)",
@@ -266,11 +271,20 @@ mod tests {
     #[test]
     fn messages_name_the_problem() {
         let e = err_of(&GOOD.replace("[0.05,500,-200]", "[0.05,500]"));
-        assert!(e.contains("`u` must have 3 values") && e.contains("got 2"), "{e}");
+        assert!(
+            e.contains("`u` must have 3 values") && e.contains("got 2"),
+            "{e}"
+        );
         let e = err_of(&GOOD.replace("1.02,1.08", "2.5,1.08"));
-        assert!(e.contains("theta[0]") && e.contains("mu_f") && e.contains("(0, 2]"), "{e}");
+        assert!(
+            e.contains("theta[0]") && e.contains("mu_f") && e.contains("(0, 2]"),
+            "{e}"
+        );
         let e = err_of(&GOOD.replace("115e3", "0"));
-        assert!(e.contains("theta[2]") && e.contains("C_f") && e.contains("positive"), "{e}");
+        assert!(
+            e.contains("theta[2]") && e.contains("C_f") && e.contains("positive"),
+            "{e}"
+        );
         let e = err_of(&GOOD.replace("0.1,30,", "0.1,0,"));
         assert!(e.contains("x[1]") && e.contains("positive"), "{e}");
         let e = err_of(&GOOD.replace("0.025", "1e999"));

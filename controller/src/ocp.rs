@@ -1,0 +1,669 @@
+//! Assembly of the (risk-averse) optimal control problem into the structured QP.
+//!
+//! One assembler for both problems of the paper: the nominal **OCP** (§III) is the case
+//! `M = 0`; the sample-based **RA-OCP** (§IV) adds `M` particle chains `x^i` under `θ^i`, with
+//! closed-loop controls `u^i_k = ū_k − K^i_k (x^i_k − x̄_k)`, the cost averaged over the `1 + M`
+//! trajectories, and the CVaR track-bound rows on the particles. The offline racing line is
+//! the case `M = 0` with a periodic node 0 and adhesion rows (DESIGN.md §3).
+//!
+//! The QP is in step variables and scaled units: `x = S_x x̂`, `u = S_u û` (kN m for torques,
+//! kN for the load transfer, …), and each dynamics row is divided by its state's scale, so the
+//! blocks are O(1) (see [`Scaling`]).
+
+use model::trapezoid::{self, NodeLinearization};
+use model::vehicle::{self, ix};
+use model::{ActuatorLimits, NU, NX, TireParams, Vehicle};
+use nalgebra::SMatrix;
+use num_dual::DualSVec64;
+
+use crate::qp::{InitialNode, MatXX, MpcQp, NodeRow, QpDims, QpSolution, SetupError, VecU, VecX};
+use crate::reference::{RefPoint, Reference};
+
+/// Feedback gain `K` (`NU × NX`, physical units).
+pub type Gain = SMatrix<f64, NU, NX>;
+
+/// Variable scales: physical = scale × scaled.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scaling {
+    /// State scales `(r, v, β, ω_r, ΔF_z, e, Δφ, t)` [rad/s, m/s, rad, rad/s, N, m, rad, s].
+    pub x: [f64; NX],
+    /// Control scales `(δ, τ_comb,r, τ_brakes,f)` [rad, N m, N m].
+    pub u: [f64; NU],
+}
+
+impl Default for Scaling {
+    fn default() -> Self {
+        Self {
+            x: [0.5, 10.0, 0.1, 100.0, 1000.0, 1.0, 0.1, 1.0],
+            u: [0.1, 1000.0, 1000.0],
+        }
+    }
+}
+
+/// Cost weights of paper eq. 5: `ℓ_T = w_t t_N`,
+/// `ℓ = (x−x_ref)ᵀQ(x−x_ref) + (u−u_ref)ᵀR(u−u_ref) + (u−w)ᵀW(u−w)/Δs²`, `Q, R, W` diagonal,
+/// in physical units (per squared unit of each state or control).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights {
+    pub q: [f64; NX],
+    pub r: [f64; NU],
+    pub w: [f64; NU],
+    /// Weight of the final time `t_N` [1/s] (1 in the paper).
+    pub time: f64,
+}
+
+/// Settings of the problem (fixed at setup).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OcpSettings {
+    /// Horizon `N` (intervals).
+    pub horizon: usize,
+    /// Path-progress step `Δs` [m].
+    pub ds_m: f64,
+    pub weights: Weights,
+    /// Proximal weight on the scaled step (regularizes the nearly linear QP; DESIGN.md §4).
+    pub proximal: f64,
+    /// Constrain both axles to adhere, `σ ≤ σ_slip` (the racing line).
+    pub adhesion: bool,
+    /// Node 0 fixed (MPC) or periodic (racing line).
+    pub initial: InitialNode,
+    /// CVaR level `α ∈ (0, 1]` (used when there are particles).
+    pub alpha: f64,
+}
+
+/// An SQP iterate in physical units: every chain's states, the nominal controls and the risk
+/// variables, on the grid `s_k = s0 + k Δs`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Iterate {
+    /// Path position of node 0 [m].
+    pub s0: f64,
+    /// States, `[dims.node(i, k)]`.
+    pub x: Vec<[f64; NX]>,
+    /// Nominal controls `ū_k`, `k = 0..=N`.
+    pub u: Vec<[f64; NU]>,
+    /// CVaR auxiliary `ξ` [m].
+    pub xi: f64,
+    /// CVaR excesses `y^i ≥ 0` [m], `[i − 1]`.
+    pub y: Vec<f64>,
+}
+
+impl Iterate {
+    /// A zero iterate for `dims`.
+    pub fn new(dims: &QpDims) -> Self {
+        Self {
+            s0: 0.0,
+            x: vec![[0.0; NX]; dims.chains() * (dims.horizon + 1)],
+            u: vec![[0.0; NU]; dims.horizon + 1],
+            xi: 0.0,
+            y: vec![0.0; dims.particles],
+        }
+    }
+
+    /// Copy another iterate of the same dimensions (no allocation).
+    pub fn copy_from(&mut self, other: &Iterate) {
+        self.s0 = other.s0;
+        self.x.copy_from_slice(&other.x);
+        self.u.copy_from_slice(&other.u);
+        self.xi = other.xi;
+        self.y.copy_from_slice(&other.y);
+    }
+
+    /// Whether every entry is finite.
+    pub fn is_finite(&self) -> bool {
+        self.s0.is_finite()
+            && self.xi.is_finite()
+            && self.x.iter().flatten().all(|v| v.is_finite())
+            && self.u.iter().flatten().all(|v| v.is_finite())
+            && self.y.iter().all(|v| v.is_finite())
+    }
+}
+
+/// The nonlinear cost and constraint violation of an iterate, for the merit function.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Evaluation {
+    /// NLP objective (without the proximal term).
+    pub cost: f64,
+    /// ℓ1 norm of the scaled constraint violation (dynamics defects and inequalities).
+    pub violation: f64,
+    /// Largest scaled dynamics defect.
+    pub max_defect: f64,
+    /// Largest scaled inequality violation.
+    pub max_infeasibility: f64,
+}
+
+/// The assembler: problem data, settings and the linearization workspace.
+#[derive(Clone, Debug)]
+pub struct Ocp {
+    veh: Vehicle,
+    limits: ActuatorLimits,
+    /// `θ⁰ = θ̄` then the particles' `θ^i`.
+    theta: Vec<TireParams>,
+    settings: OcpSettings,
+    scale: Scaling,
+    dims: QpDims,
+    /// Feedback gains `K^i_k`, `[(i − 1)(N + 1) + k]` (physical units).
+    gains: Vec<Gain>,
+    /// Node linearizations, `[dims.node(i, k)]`.
+    nodes: Vec<NodeLinearization>,
+    /// Reference at the nodes of the current linearization, `[k]`.
+    refs: Vec<RefPoint>,
+    /// Adhesion margins at the nominal nodes and their gradients, `[k][axle]`.
+    adhesion: Vec<[(f64, [f64; NX + NU]); 2]>,
+    /// Nominal states and controls the adhesion rows were linearized at, `[k]`.
+    base_x: Vec<[f64; NX]>,
+    base_u: Vec<[f64; NU]>,
+}
+
+type Dz = DualSVec64<{ NX + NU }>;
+
+impl Ocp {
+    /// An assembler for the nominal parameters `theta[0]` and `theta.len() − 1` particles.
+    pub fn new(
+        veh: Vehicle,
+        limits: ActuatorLimits,
+        theta: Vec<TireParams>,
+        settings: OcpSettings,
+        scale: Scaling,
+    ) -> Result<Self, SetupError> {
+        if theta.is_empty() {
+            return Err(SetupError::Dimension {
+                what: "need the nominal tire parameters",
+            });
+        }
+        if !(settings.ds_m.is_finite() && settings.ds_m > 0.0) {
+            return Err(SetupError::Dimension {
+                what: "ds must be positive",
+            });
+        }
+        if !(settings.alpha > 0.0 && settings.alpha <= 1.0) {
+            return Err(SetupError::Dimension {
+                what: "CVaR alpha must be in (0, 1]",
+            });
+        }
+        if scale.x[ix::E] != 1.0 {
+            // The CVaR rows of the QP take Δe in metres.
+            return Err(SetupError::Dimension {
+                what: "the e scale must be 1 (CVaR rows in m)",
+            });
+        }
+        let dims = QpDims {
+            horizon: settings.horizon,
+            particles: theta.len() - 1,
+            node_rows: if settings.adhesion { 3 } else { 1 },
+            initial: settings.initial,
+        };
+        dims.validate()?;
+        let n = settings.horizon;
+        let zero_node = NodeLinearization {
+            xp: Default::default(),
+            jac: Default::default(),
+        };
+        let zero_ref = RefPoint {
+            kappa: 0.0,
+            x: [0.0; NX],
+            u: [0.0; NU],
+            e_min: -1.0,
+            e_max: 1.0,
+        };
+        Ok(Self {
+            veh,
+            limits,
+            settings,
+            scale,
+            dims,
+            gains: vec![Gain::zeros(); dims.particles * (n + 1)],
+            nodes: vec![zero_node; dims.chains() * (n + 1)],
+            refs: vec![zero_ref; n + 1],
+            adhesion: vec![[(0.0, [0.0; NX + NU]); 2]; n + 1],
+            base_x: vec![[0.0; NX]; n + 1],
+            base_u: vec![[0.0; NU]; n + 1],
+            theta,
+        })
+    }
+
+    pub fn dims(&self) -> &QpDims {
+        &self.dims
+    }
+
+    pub fn settings(&self) -> &OcpSettings {
+        &self.settings
+    }
+
+    pub fn scale(&self) -> &Scaling {
+        &self.scale
+    }
+
+    pub fn vehicle(&self) -> &Vehicle {
+        &self.veh
+    }
+
+    pub fn limits(&self) -> &ActuatorLimits {
+        &self.limits
+    }
+
+    /// Tire parameters of chain `i` (`0`: nominal).
+    pub fn theta(&self, i: usize) -> &TireParams {
+        &self.theta[i]
+    }
+
+    /// Replace the particles' tire parameters (same count).
+    pub fn set_particle_theta(&mut self, theta: &[TireParams]) -> Result<(), SetupError> {
+        if theta.len() != self.dims.particles {
+            return Err(SetupError::Dimension {
+                what: "particle count is fixed at setup",
+            });
+        }
+        self.theta[1..].copy_from_slice(theta);
+        Ok(())
+    }
+
+    /// Feedback gain of particle `i ≥ 1` at node `k`.
+    pub fn gain(&self, i: usize, k: usize) -> &Gain {
+        &self.gains[(i - 1) * (self.dims.horizon + 1) + k]
+    }
+
+    /// Set the feedback gain of particle `i ≥ 1` at node `k` (physical units).
+    pub fn set_gain(&mut self, i: usize, k: usize, gain: &Gain) {
+        let n = self.dims.horizon;
+        self.gains[(i - 1) * (n + 1) + k] = *gain;
+    }
+
+    /// Path position of node `k` of an iterate starting at `s0`.
+    pub fn s_node(&self, s0: f64, k: usize) -> f64 {
+        s0 + k as f64 * self.settings.ds_m
+    }
+
+    /// The control applied along chain `i` at node `k`: `ū_k − K^i_k (x^i_k − x̄_k)`.
+    pub fn chain_control(&self, it: &Iterate, i: usize, k: usize) -> [f64; NU] {
+        let u = it.u[k];
+        if i == 0 {
+            return u;
+        }
+        let (xi, xn) = (&it.x[self.dims.node(i, k)], &it.x[self.dims.node(0, k)]);
+        let g = self.gain(i, k);
+        let mut out = u;
+        for (r, o) in out.iter_mut().enumerate() {
+            for c in 0..NX {
+                *o -= g[(r, c)] * (xi[c] - xn[c]);
+            }
+        }
+        out
+    }
+
+    /// Linearize at `it` and write every value of `qp` (its dimensions must be `self.dims()`).
+    pub fn linearize(&mut self, it: &Iterate, reference: &Reference, qp: &mut MpcQp) {
+        debug_assert_eq!(qp.dims, self.dims);
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let ds = self.settings.ds_m;
+        for k in 0..=n {
+            self.refs[k] = reference.at(self.s_node(it.s0, k));
+        }
+        for i in 0..=m {
+            for k in 0..=n {
+                let u = self.chain_control(it, i, k);
+                let idx = self.dims.node(i, k);
+                self.nodes[idx] = trapezoid::linearize_node(
+                    &self.veh,
+                    &it.x[idx],
+                    &u,
+                    &self.theta[i],
+                    self.refs[k].kappa,
+                );
+            }
+        }
+        self.fill_dynamics(it, qp, ds);
+        self.fill_cost(it, qp);
+        self.fill_bounds(it, qp);
+        self.fill_cvar(it, qp);
+        if self.dims.initial == InitialNode::Periodic {
+            let (x0, xn) = (&it.x[self.dims.node(0, 0)], &it.x[self.dims.node(0, n)]);
+            for r in 0..NX {
+                qp.link_x[r] = if r == ix::T { -x0[r] } else { -(xn[r] - x0[r]) } / self.scale.x[r];
+            }
+            for r in 0..NU {
+                qp.link_u[r] = -(it.u[n][r] - it.u[0][r]) / self.scale.u[r];
+            }
+        }
+    }
+
+    fn fill_dynamics(&self, it: &Iterate, qp: &mut MpcQp, ds: f64) {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let sx = MatXX::from_diagonal(&VecX::from(self.scale.x));
+        let su = nalgebra::Matrix3::from_diagonal(&VecU::from(self.scale.u));
+        let row = MatXX::from_diagonal(&VecX::from(self.scale.x.map(|v| 1.0 / v)));
+        for i in 0..=m {
+            for k in 0..n {
+                let (a_idx, b_idx) = (self.dims.node(i, k), self.dims.node(i, k + 1));
+                let lin = trapezoid::interval_from_nodes(
+                    ds,
+                    &it.x[a_idx],
+                    &it.x[b_idx],
+                    &self.nodes[a_idx],
+                    &self.nodes[b_idx],
+                );
+                let blk = &mut qp.dynamics[self.dims.interval(i, k)];
+                if i == 0 {
+                    blk.a = row * lin.dx_k * sx;
+                    blk.c = row * lin.dx_k1 * sx;
+                    blk.bn = MatXX::zeros();
+                    blk.dn = MatXX::zeros();
+                } else {
+                    // Δu^i = Δū − K (Δx^i − Δx̄): the feedback folds into the state blocks.
+                    let bk: MatXX = lin.du_k * self.gain(i, k);
+                    let dk: MatXX = lin.du_k1 * self.gain(i, k + 1);
+                    blk.a = row * (lin.dx_k - bk) * sx;
+                    blk.c = row * (lin.dx_k1 - dk) * sx;
+                    blk.bn = row * bk * sx;
+                    blk.dn = row * dk * sx;
+                }
+                blk.b = row * lin.du_k * su;
+                blk.d = row * lin.du_k1 * su;
+                blk.rhs = -(row * lin.f);
+            }
+        }
+    }
+
+    fn fill_cost(&self, it: &Iterate, qp: &mut MpcQp) {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let w = &self.settings.weights;
+        let (sx, su) = (&self.scale.x, &self.scale.u);
+        let rho = self.settings.proximal;
+        let chain_w = 1.0 / (1 + m) as f64;
+        for i in 0..=m {
+            for k in 0..=n {
+                let idx = self.dims.node(i, k);
+                let x = &it.x[idx];
+                let (h, g) = (&mut qp.hx[idx], &mut qp.gx[idx]);
+                for r in 0..NX {
+                    let (hq, gq) = if k < n {
+                        let d = x[r] - self.refs[k].x[r];
+                        (2.0 * w.q[r] * sx[r] * sx[r], 2.0 * w.q[r] * sx[r] * d)
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    h[r] = chain_w * hq + rho;
+                    g[r] = chain_w * gq;
+                }
+                if k == n {
+                    g[ix::T] += chain_w * w.time * sx[ix::T];
+                }
+            }
+        }
+        let c_w = 2.0 / (self.settings.ds_m * self.settings.ds_m);
+        for k in 0..=n {
+            qp.hu[k] = VecU::repeat(rho);
+            qp.gu[k] = VecU::zeros();
+        }
+        for k in 0..n {
+            let (u, u1) = (&it.u[k], &it.u[k + 1]);
+            for r in 0..NU {
+                let s2 = su[r] * su[r];
+                qp.hu[k][r] += 2.0 * w.r[r] * s2;
+                qp.gu[k][r] += 2.0 * w.r[r] * su[r] * (u[r] - self.refs[k].u[r]);
+                let cw = c_w * w.w[r];
+                qp.hu[k][r] += cw * s2;
+                qp.hu[k + 1][r] += cw * s2;
+                qp.hu_next[k][r] = -cw * s2;
+                let d = cw * su[r] * (u[r] - u1[r]);
+                qp.gu[k][r] += d;
+                qp.gu[k + 1][r] -= d;
+            }
+        }
+        qp.h_xi = rho;
+        qp.g_xi = 0.0;
+        qp.h_y = rho;
+        qp.g_y.iter_mut().for_each(|g| *g = 0.0);
+    }
+
+    fn fill_bounds(&mut self, it: &Iterate, qp: &mut MpcQp) {
+        let n = self.dims.horizon;
+        let (lo, hi) = (self.limits.lower(), self.limits.upper());
+        let (sx, su) = (self.scale.x, self.scale.u);
+        for k in 1..=n {
+            for r in 0..NU {
+                qp.u_lo[k - 1][r] = (lo[r] - it.u[k][r]) / su[r];
+                qp.u_hi[k - 1][r] = (hi[r] - it.u[k][r]) / su[r];
+            }
+            let x = it.x[self.dims.node(0, k)];
+            let e_row = &mut qp.node_rows[self.dims.node_row(k, 0)];
+            e_row.cx = VecX::zeros();
+            e_row.cx[ix::E] = sx[ix::E];
+            e_row.cu = VecU::zeros();
+            e_row.lo = self.refs[k].e_min - x[ix::E];
+            e_row.hi = self.refs[k].e_max - x[ix::E];
+        }
+        if !self.settings.adhesion {
+            return;
+        }
+        // Normalize by the static sliding threshold so the rows are O(1).
+        let th = self.theta[0];
+        let norm = [
+            (3.0 * th.mu_f * self.veh.f_nom_zf() / th.c_f).powi(2),
+            (3.0 * th.mu_r * self.veh.f_nom_zr() / th.c_r).powi(2),
+        ];
+        for k in 0..=n {
+            let x = it.x[self.dims.node(0, k)];
+            let u = it.u[k];
+            self.base_x[k] = x;
+            self.base_u[k] = u;
+            let xd: [Dz; NX] = std::array::from_fn(|j| Dz::from_re(x[j]).derivative(j));
+            let ud: [Dz; NU] = std::array::from_fn(|j| Dz::from_re(u[j]).derivative(NX + j));
+            let g = vehicle::adhesion(&self.veh, &xd, &ud, &th);
+            for axle in 0..2 {
+                let grad = g[axle].eps.0.map(|v| v.into()).unwrap_or([0.0; NX + NU]);
+                self.adhesion[k][axle] = (g[axle].re / norm[axle], grad.map(|v| v / norm[axle]));
+            }
+        }
+        for k in 1..=n {
+            for axle in 0..2 {
+                let (g, grad) = self.adhesion[k][axle];
+                let r = &mut qp.node_rows[self.dims.node_row(k, 1 + axle)];
+                *r = NodeRow {
+                    cx: VecX::from_fn(|j, _| grad[j] * sx[j]),
+                    cu: VecU::from_fn(|j, _| grad[NX + j] * su[j]),
+                    lo: f64::NEG_INFINITY,
+                    hi: -g,
+                };
+            }
+        }
+    }
+
+    fn fill_cvar(&self, it: &Iterate, qp: &mut MpcQp) {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let Some(cv) = qp.cvar.as_mut() else { return };
+        cv.m_alpha = m as f64 * self.settings.alpha;
+        cv.e_index = ix::E;
+        let mut sum = cv.m_alpha * it.xi;
+        for i in 1..=m {
+            let y = it.y[i - 1];
+            sum += y;
+            cv.y_lo[i - 1] = -y;
+            for k in 1..=n {
+                let e = it.x[self.dims.node(i, k)][ix::E];
+                let (mid, half) = mid_half(&self.refs[k]);
+                let j = self.dims.cvar(i, k);
+                cv.b_plus[j] = -((e - mid) - half - it.xi - y);
+                cv.b_minus[j] = -(-(e - mid) - half - it.xi - y);
+            }
+        }
+        cv.b_sum = -sum;
+    }
+
+    /// Cost and constraint violation of `it` (the merit function's parts), with `reference`.
+    /// Evaluates the model once per node; allocates nothing.
+    pub fn evaluate(&self, it: &Iterate, reference: &Reference) -> Evaluation {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let w = &self.settings.weights;
+        let ds = self.settings.ds_m;
+        let chain_w = 1.0 / (1 + m) as f64;
+        let mut ev = Evaluation::default();
+        let add_violation = |v: f64, defect: bool, ev: &mut Evaluation| {
+            let v = v.max(0.0);
+            ev.violation += v;
+            if defect {
+                ev.max_defect = ev.max_defect.max(v);
+            } else {
+                ev.max_infeasibility = ev.max_infeasibility.max(v);
+            }
+        };
+        for i in 0..=m {
+            let mut xp_prev = [0.0; NX];
+            for k in 0..=n {
+                let s = self.s_node(it.s0, k);
+                let rf = reference.at(s);
+                let x = &it.x[self.dims.node(i, k)];
+                let u = self.chain_control(it, i, k);
+                let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], rf.kappa);
+                if k > 0 {
+                    let xk = &it.x[self.dims.node(i, k - 1)];
+                    for r in 0..NX {
+                        let f = x[r] - xk[r] - 0.5 * ds * (xp_prev[r] + xp[r]);
+                        add_violation((f / self.scale.x[r]).abs(), true, &mut ev);
+                    }
+                }
+                xp_prev = xp;
+                if k < n {
+                    for r in 0..NX {
+                        ev.cost += chain_w * w.q[r] * (x[r] - rf.x[r]).powi(2);
+                    }
+                } else {
+                    ev.cost += chain_w * w.time * x[ix::T];
+                }
+                if k == 0 {
+                    continue;
+                }
+                if i == 0 {
+                    add_violation(x[ix::E] - rf.e_max, false, &mut ev);
+                    add_violation(rf.e_min - x[ix::E], false, &mut ev);
+                } else {
+                    let (mid, half) = mid_half(&rf);
+                    let y = it.y[i - 1];
+                    let g = (x[ix::E] - mid).abs() - half - it.xi - y;
+                    add_violation(g, false, &mut ev);
+                }
+            }
+        }
+        for k in 0..n {
+            let rf = reference.at(self.s_node(it.s0, k));
+            for r in 0..NU {
+                ev.cost += w.r[r] * (it.u[k][r] - rf.u[r]).powi(2);
+                ev.cost += w.w[r] * (it.u[k][r] - it.u[k + 1][r]).powi(2) / (ds * ds);
+            }
+        }
+        if m > 0 {
+            let sum: f64 = it.y.iter().sum();
+            add_violation(m as f64 * self.settings.alpha * it.xi + sum, false, &mut ev);
+            for &y in &it.y {
+                add_violation(-y, false, &mut ev);
+            }
+        }
+        if self.settings.adhesion {
+            for k in 1..=n {
+                let idx = self.dims.node(0, k);
+                let g = vehicle::adhesion(&self.veh, &it.x[idx], &it.u[k], &self.theta[0]);
+                let th = self.theta[0];
+                let norm = [
+                    (3.0 * th.mu_f * self.veh.f_nom_zf() / th.c_f).powi(2),
+                    (3.0 * th.mu_r * self.veh.f_nom_zr() / th.c_r).powi(2),
+                ];
+                add_violation(g[0] / norm[0], false, &mut ev);
+                add_violation(g[1] / norm[1], false, &mut ev);
+            }
+        }
+        if self.dims.initial == InitialNode::Periodic {
+            let (x0, xn) = (&it.x[self.dims.node(0, 0)], &it.x[self.dims.node(0, n)]);
+            for r in 0..NX {
+                let d = if r == ix::T { x0[r] } else { xn[r] - x0[r] };
+                add_violation((d / self.scale.x[r]).abs(), true, &mut ev);
+            }
+            for r in 0..NU {
+                add_violation(
+                    ((it.u[n][r] - it.u[0][r]) / self.scale.u[r]).abs(),
+                    true,
+                    &mut ev,
+                );
+            }
+        }
+        ev
+    }
+
+    /// Second-order correction (Nocedal & Wright §18.3): shift the right-hand sides of the
+    /// nonlinear rows of `qp` (linearized at `base`) by their linearization error at `trial`,
+    /// `c(trial) − (c(base) + J·(trial − base))`, so that re-solving the same QP gives a step
+    /// that also cancels the constraints' curvature. Linear rows (bounds, CVaR, links) are
+    /// exact already and stay. Call [`Ocp::linearize`] again before the next iteration.
+    pub fn second_order_correction(&self, trial: &Iterate, reference: &Reference, qp: &mut MpcQp) {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let ds = self.settings.ds_m;
+        for i in 0..=m {
+            let mut xp_prev = [0.0; NX];
+            for k in 0..=n {
+                let kappa = reference.kappa(self.s_node(trial.s0, k));
+                let x = &trial.x[self.dims.node(i, k)];
+                let u = self.chain_control(trial, i, k);
+                let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], kappa);
+                if k > 0 {
+                    let xk = &trial.x[self.dims.node(i, k - 1)];
+                    let blk = &mut qp.dynamics[self.dims.interval(i, k - 1)];
+                    for r in 0..NX {
+                        // The QP's rows hold J·Δ = rhs = −c(base); at the solved step the
+                        // linearization predicts c(base) + J·Δ = 0, so the error is c(trial).
+                        let f = x[r] - xk[r] - 0.5 * ds * (xp_prev[r] + xp[r]);
+                        blk.rhs[r] -= f / self.scale.x[r];
+                    }
+                }
+                xp_prev = xp;
+            }
+        }
+        if self.settings.adhesion {
+            let th = self.theta[0];
+            let norm = [
+                (3.0 * th.mu_f * self.veh.f_nom_zf() / th.c_f).powi(2),
+                (3.0 * th.mu_r * self.veh.f_nom_zr() / th.c_r).powi(2),
+            ];
+            for k in 1..=n {
+                let idx = self.dims.node(0, k);
+                let g = vehicle::adhesion(&self.veh, &trial.x[idx], &trial.u[k], &th);
+                for axle in 0..2 {
+                    let (g0, grad) = self.adhesion[k][axle];
+                    // Linear prediction at the trial: g0 + ∇g·(trial − base), in physical units.
+                    let row = &mut qp.node_rows[self.dims.node_row(k, 1 + axle)];
+                    let mut pred = g0;
+                    for j in 0..NX {
+                        pred += grad[j] * (trial.x[idx][j] - self.base_x[k][j]);
+                    }
+                    for j in 0..NU {
+                        pred += grad[NX + j] * (trial.u[k][j] - self.base_u[k][j]);
+                    }
+                    row.hi -= g[axle] / norm[axle] - pred;
+                }
+            }
+        }
+    }
+
+    /// `out = it + α · step` (steps in scaled units, as the QP returns them).
+    pub fn apply_step(&self, it: &Iterate, sol: &QpSolution, alpha: f64, out: &mut Iterate) {
+        out.s0 = it.s0;
+        for (j, (o, x)) in out.x.iter_mut().zip(&it.x).enumerate() {
+            for r in 0..NX {
+                o[r] = x[r] + alpha * self.scale.x[r] * sol.dx[j][r];
+            }
+        }
+        for (k, (o, u)) in out.u.iter_mut().zip(&it.u).enumerate() {
+            for r in 0..NU {
+                o[r] = u[r] + alpha * self.scale.u[r] * sol.du[k][r];
+            }
+        }
+        out.xi = it.xi + alpha * sol.d_xi;
+        for (o, (y, d)) in out.y.iter_mut().zip(it.y.iter().zip(&sol.d_y)) {
+            *o = y + alpha * d;
+        }
+    }
+}
+
+/// Midpoint and half-width of the lateral bounds (paper eq. 6).
+fn mid_half(rf: &RefPoint) -> (f64, f64) {
+    (
+        0.5 * (rf.e_max + rf.e_min),
+        0.5 * (rf.e_max - rf.e_min).abs(),
+    )
+}

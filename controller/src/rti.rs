@@ -1,0 +1,301 @@
+//! The real-time iteration (Diehl et al. 2005): one SQP iteration per tick, warm-started from
+//! the previous solution shifted to the new path position.
+//!
+//! A tick never blocks the car: when the state is invalid or the QP fails, the previous plan
+//! stays in force (shifted to the new `s0` when the state is valid) and its status says so.
+//! Every buffer is allocated in [`Rti::new`]; a tick allocates nothing in this crate.
+
+use std::time::Instant;
+
+use model::vehicle::ix;
+use model::{NU, NX};
+
+use crate::ocp::{Iterate, Ocp};
+use crate::qp::{QpBackend, QpStatus, SetupError};
+use crate::reference::Reference;
+use crate::sqp::{Sqp, SqpSettings, SqpStatus, StageTimes};
+
+/// Status of a plan. `#[repr(u8)]` so it can ride in messages.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanStatus {
+    /// No plan yet.
+    Empty = 0,
+    /// A new plan from this tick's SQP iteration.
+    Updated = 1,
+    /// A new plan, and the SQP iteration met its convergence tolerances.
+    Converged = 2,
+    /// The QP failed: the previous plan, shifted to this tick's `s0`, stays in force.
+    HeldQpFailed = 3,
+    /// The state was invalid (non-finite or absurd): the previous plan stays, not shifted.
+    HeldInvalidState = 4,
+}
+
+impl PlanStatus {
+    /// Whether this tick produced a fresh plan.
+    pub fn is_fresh(self) -> bool {
+        matches!(self, PlanStatus::Updated | PlanStatus::Converged)
+    }
+}
+
+/// The plan the controller publishes: controls and predicted nominal states on the grid
+/// `s_k = s0 + k Δs`, `k = 0..=N`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// Path position of node 0 [m] (unwrapped: it keeps growing over laps).
+    pub s0: f64,
+    /// Node spacing `Δs` [m].
+    pub ds: f64,
+    /// Nominal controls `(δ, τ_comb,r, τ_brakes,f)` per node.
+    pub u: Vec<[f64; NU]>,
+    /// Predicted nominal states per node (8th entry: time since node 0 [s]).
+    pub x: Vec<[f64; NX]>,
+    pub status: PlanStatus,
+    /// Status of this tick's QP (`Solved` when it was not reached).
+    pub qp_status: QpStatus,
+    /// Step length the line search took.
+    pub alpha: f64,
+    /// ∞-norm of the scaled step taken, `α ‖Δ‖_∞` (zero at a fixed point).
+    pub step: f64,
+    /// QP iterations this tick.
+    pub qp_iterations: u32,
+    /// Largest scaled dynamics defect of the new iterate.
+    pub max_defect: f64,
+    /// Stage times of this tick.
+    pub times: StageTimes,
+    /// Whole tick [ns].
+    pub tick_ns: u64,
+}
+
+impl Plan {
+    fn new(n: usize, ds: f64) -> Self {
+        Self {
+            s0: 0.0,
+            ds,
+            u: vec![[0.0; NU]; n + 1],
+            x: vec![[0.0; NX]; n + 1],
+            status: PlanStatus::Empty,
+            qp_status: QpStatus::Solved,
+            alpha: 0.0,
+            step: 0.0,
+            qp_iterations: 0,
+            max_defect: 0.0,
+            times: StageTimes::default(),
+            tick_ns: 0,
+        }
+    }
+
+    /// The control at path position `s`, interpolated linearly between nodes and held
+    /// beyond the ends.
+    pub fn control_at(&self, s: f64) -> [f64; NU] {
+        let n = self.u.len() - 1;
+        let p = ((s - self.s0) / self.ds).clamp(0.0, n as f64);
+        let k = (p.floor() as usize).min(n.saturating_sub(1));
+        let w = p - k as f64;
+        let (a, b) = (&self.u[k], &self.u[(k + 1).min(n)]);
+        std::array::from_fn(|r| a[r] * (1.0 - w) + b[r] * w)
+    }
+}
+
+/// The real-time controller: assembler, SQP, the warm-start iterate and the current plan.
+pub struct Rti<B: QpBackend> {
+    ocp: Ocp,
+    sqp: Sqp<B>,
+    reference: Reference,
+    it: Iterate,
+    shifted: Iterate,
+    plan: Plan,
+    initialized: bool,
+}
+
+impl<B: QpBackend> Rti<B> {
+    /// Allocate everything for `ocp`'s dimensions.
+    pub fn new(
+        ocp: Ocp,
+        reference: Reference,
+        backend: &B::Settings,
+        settings: SqpSettings,
+    ) -> Result<Self, SetupError> {
+        let dims = *ocp.dims();
+        let sqp = Sqp::new(&ocp, backend, settings)?;
+        Ok(Self {
+            plan: Plan::new(dims.horizon, ocp.settings().ds_m),
+            it: Iterate::new(&dims),
+            shifted: Iterate::new(&dims),
+            ocp,
+            sqp,
+            reference,
+            initialized: false,
+        })
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    pub fn iterate(&self) -> &Iterate {
+        &self.it
+    }
+
+    pub fn ocp(&self) -> &Ocp {
+        &self.ocp
+    }
+
+    pub fn ocp_mut(&mut self) -> &mut Ocp {
+        &mut self.ocp
+    }
+
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    pub fn backend_name(&self) -> &'static str {
+        self.sqp.backend_name()
+    }
+
+    /// Forget the warm start; the next tick starts from the reference.
+    pub fn reset(&mut self) {
+        self.initialized = false;
+        self.plan.status = PlanStatus::Empty;
+        self.sqp.reset_penalty();
+    }
+
+    /// One tick from the path state `x = (r, v, β, ω_r, ΔF_z, e, Δφ, s)` (the 8th entry is
+    /// the unwrapped path position `s` [m]). Returns the plan in force after the tick.
+    pub fn tick(&mut self, state: &[f64; NX]) -> &Plan {
+        let start = Instant::now();
+        if !state_is_plausible(state) {
+            self.plan.status = PlanStatus::HeldInvalidState;
+            self.plan.tick_ns = start.elapsed().as_nanos() as u64;
+            return &self.plan;
+        }
+        let s0 = state[ix::T];
+        let mut x_init = *state;
+        x_init[ix::T] = 0.0;
+        let ds = self.ocp.settings().ds_m;
+        let n = self.ocp.dims().horizon;
+        let u_init = if self.initialized {
+            self.plan.control_at(s0)
+        } else {
+            self.reference.at(s0).u
+        };
+        let horizon_m = n as f64 * ds;
+        if self.initialized && (s0 - self.it.s0) >= 0.0 && (s0 - self.it.s0) < horizon_m {
+            shift(&self.ocp, &self.it, s0, &mut self.shifted);
+            self.it.copy_from(&self.shifted);
+        } else {
+            self.warm_start_from_reference(s0, &x_init);
+        }
+        for i in 0..self.ocp.dims().chains() {
+            self.it.x[self.ocp.dims().node(i, 0)] = x_init;
+        }
+        self.it.u[0] = u_init;
+
+        let report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+        self.initialized = true;
+        self.plan.s0 = s0;
+        self.plan.u.copy_from_slice(&self.it.u);
+        for k in 0..=n {
+            self.plan.x[k] = self.it.x[self.ocp.dims().node(0, k)];
+        }
+        self.plan.status = match report.status {
+            SqpStatus::Converged => PlanStatus::Converged,
+            SqpStatus::IterationLimit => PlanStatus::Updated,
+            SqpStatus::QpFailed | SqpStatus::InfeasibleStart => PlanStatus::HeldQpFailed,
+        };
+        self.plan.qp_status = report.qp_status;
+        self.plan.alpha = report.alpha;
+        self.plan.step = report.alpha * report.step_norm;
+        self.plan.qp_iterations = report.qp_iterations;
+        self.plan.max_defect = report.eval.max_defect;
+        self.plan.times = report.times;
+        self.plan.tick_ns = start.elapsed().as_nanos() as u64;
+        &self.plan
+    }
+
+    /// Initial guess along the reference from `s0`: reference states and controls, with the
+    /// time state integrated from the reference speed.
+    fn warm_start_from_reference(&mut self, s0: f64, x_init: &[f64; NX]) {
+        let dims = *self.ocp.dims();
+        let ds = self.ocp.settings().ds_m;
+        self.it.s0 = s0;
+        let mut t = 0.0;
+        for k in 0..=dims.horizon {
+            let rf = self.reference.at(s0 + k as f64 * ds);
+            let mut x = rf.x;
+            if k == 0 {
+                x = *x_init;
+            } else {
+                let v_prev = self.it.x[dims.node(0, k - 1)][ix::V].max(1.0);
+                t += ds / (0.5 * (v_prev + x[ix::V].max(1.0)));
+            }
+            x[ix::T] = t;
+            for i in 0..dims.chains() {
+                self.it.x[dims.node(i, k)] = x;
+            }
+            self.it.u[k] = rf.u;
+        }
+        self.it.xi = 0.0;
+        self.it.y.iter_mut().for_each(|y| *y = 0.0);
+    }
+}
+
+/// The previous iterate moved to start at `s0`: every chain interpolated on the new grid,
+/// the tail beyond the old horizon held at the last node (with time advancing at its
+/// speed), and time re-zeroed at node 0.
+pub fn shift(ocp: &Ocp, old: &Iterate, s0: f64, out: &mut Iterate) {
+    let dims = ocp.dims();
+    let (n, ds) = (dims.horizon, ocp.settings().ds_m);
+    out.s0 = s0;
+    let offset = (s0 - old.s0) / ds;
+    let lerp = |p: f64| {
+        let k = (p.floor().max(0.0) as usize).min(n - 1);
+        (k, (p - k as f64).clamp(0.0, 1.0))
+    };
+    for i in 0..dims.chains() {
+        let mut t0 = 0.0;
+        for k in 0..=n {
+            let p = k as f64 + offset;
+            let mut x = [0.0; NX];
+            if p <= n as f64 {
+                let (a, w) = lerp(p);
+                let (xa, xb) = (&old.x[dims.node(i, a)], &old.x[dims.node(i, a + 1)]);
+                for r in 0..NX {
+                    x[r] = xa[r] * (1.0 - w) + xb[r] * w;
+                }
+            } else {
+                x = old.x[dims.node(i, n)];
+                x[ix::T] += (p - n as f64) * ds / x[ix::V].max(1.0);
+            }
+            if k == 0 {
+                t0 = x[ix::T];
+            }
+            x[ix::T] -= t0;
+            out.x[dims.node(i, k)] = x;
+        }
+    }
+    for k in 0..=n {
+        let p = k as f64 + offset;
+        out.u[k] = if p <= n as f64 {
+            let (a, w) = lerp(p);
+            std::array::from_fn(|r| old.u[a][r] * (1.0 - w) + old.u[a + 1][r] * w)
+        } else {
+            old.u[n]
+        };
+    }
+    out.xi = old.xi;
+    out.y.copy_from_slice(&old.y);
+}
+
+/// A state the model can be linearized at: finite, moving forward at a racing speed, with
+/// wheelspeed and angles in a physical range.
+pub fn state_is_plausible(x: &[f64; NX]) -> bool {
+    x.iter().all(|v| v.is_finite())
+        && (1.0..=120.0).contains(&x[ix::V])
+        && x[ix::BETA].abs() < 1.5
+        && x[ix::D_PHI].abs() < 1.5
+        && x[ix::R].abs() < 5.0
+        && (-50.0..=2000.0).contains(&x[ix::OMEGA_R])
+        && x[ix::D_FZ].abs() < 20_000.0
+        && x[ix::E].abs() < 100.0
+}

@@ -1,0 +1,331 @@
+//! Sequential quadratic programming with a Gauss–Newton Hessian and an ℓ1 merit line search
+//! (Nocedal & Wright, ch. 18), generic over the QP backend.
+//!
+//! One [`Sqp::step`] is one SQP iteration: linearize at the iterate, solve the QP, choose the
+//! penalty, backtrack on `φ(z) = cost(z) + ν ‖c(z)‖₁` until Armijo's condition holds, and move.
+//! The real-time controller calls it once per tick; [`Sqp::solve`] repeats it to convergence
+//! for offline problems. Every buffer is allocated in [`Sqp::new`].
+
+use std::time::Instant;
+
+use crate::ocp::{Evaluation, Iterate, Ocp};
+use crate::qp::{MpcQp, QpBackend, QpSolution, QpStatus, SetupError};
+use crate::reference::Reference;
+
+/// Settings of the SQP.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SqpSettings {
+    /// Iteration limit of [`Sqp::solve`].
+    pub max_iterations: usize,
+    /// Converged when the scaled step's ∞-norm is below this…
+    pub tol_step: f64,
+    /// …and the largest scaled constraint violation is below this.
+    pub tol_feasibility: f64,
+    /// Armijo sufficient-decrease constant `η`.
+    pub armijo: f64,
+    /// Backtracking factor.
+    pub backtrack: f64,
+    /// Largest number of step halvings before the shortest step is taken anyway.
+    pub max_backtracks: u32,
+    /// Initial and smallest penalty `ν`.
+    pub penalty_min: f64,
+    /// `ν ≥ margin · ‖multipliers‖_∞`.
+    pub penalty_margin: f64,
+    /// When the full step fails the merit test, try one second-order correction (one more
+    /// QP solve with corrected right-hand sides) before backtracking.
+    pub second_order_correction: bool,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 200,
+            tol_step: 1e-6,
+            tol_feasibility: 1e-7,
+            armijo: 1e-4,
+            backtrack: 0.5,
+            max_backtracks: 8,
+            penalty_min: 1.0,
+            penalty_margin: 2.0,
+            second_order_correction: false,
+        }
+    }
+}
+
+/// Outcome of an SQP solve or iteration. `#[repr(u8)]` so it can ride in messages.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SqpStatus {
+    /// Step and constraint violation below tolerance.
+    Converged = 0,
+    /// A step was taken (the normal real-time outcome) or the iteration limit was reached.
+    IterationLimit = 1,
+    /// The QP had no usable solution; the iterate is unchanged.
+    QpFailed = 2,
+    /// The starting iterate holds a non-finite number; nothing was done.
+    InfeasibleStart = 3,
+}
+
+/// Wall time of each stage of one iteration [ns].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StageTimes {
+    pub linearize_ns: u64,
+    pub solve_ns: u64,
+    pub line_search_ns: u64,
+}
+
+/// What one SQP iteration did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport {
+    pub status: SqpStatus,
+    pub qp_status: QpStatus,
+    pub qp_iterations: u32,
+    /// Step length taken (0 when no step was taken).
+    pub alpha: f64,
+    /// ∞-norm of the scaled QP step.
+    pub step_norm: f64,
+    /// Penalty used in the merit function.
+    pub penalty: f64,
+    /// Cost and violation after the step.
+    pub eval: Evaluation,
+    pub times: StageTimes,
+}
+
+/// The SQP driver and its workspace.
+pub struct Sqp<B: QpBackend> {
+    backend: B,
+    qp: MpcQp,
+    sol: QpSolution,
+    trial: Iterate,
+    /// Second-order-correction step.
+    sol_soc: QpSolution,
+    penalty: f64,
+    settings: SqpSettings,
+}
+
+fn elapsed_ns(t: Instant) -> u64 {
+    t.elapsed().as_nanos() as u64
+}
+
+impl<B: QpBackend> Sqp<B> {
+    /// Allocate the QP, the backend and the workspaces for `ocp`'s dimensions.
+    pub fn new(
+        ocp: &Ocp,
+        backend: &B::Settings,
+        settings: SqpSettings,
+    ) -> Result<Self, SetupError> {
+        let dims = *ocp.dims();
+        Ok(Self {
+            backend: B::setup(&dims, backend)?,
+            qp: MpcQp::new(dims)?,
+            sol: QpSolution::new(&dims),
+            trial: Iterate::new(&dims),
+            sol_soc: QpSolution::new(&dims),
+            penalty: settings.penalty_min,
+            settings,
+        })
+    }
+
+    /// The QP of the last iteration.
+    pub fn qp(&self) -> &MpcQp {
+        &self.qp
+    }
+
+    /// The QP solution of the last iteration.
+    pub fn solution(&self) -> &QpSolution {
+        &self.sol
+    }
+
+    /// The backend's name.
+    pub fn backend_name(&self) -> &'static str {
+        self.backend.name()
+    }
+
+    pub fn settings(&self) -> &SqpSettings {
+        &self.settings
+    }
+
+    /// Reset the merit penalty (e.g. before an unrelated problem).
+    pub fn reset_penalty(&mut self) {
+        self.penalty = self.settings.penalty_min;
+    }
+
+    /// One SQP iteration from `it`, which is updated in place (unchanged when the QP fails).
+    pub fn step(&mut self, ocp: &mut Ocp, it: &mut Iterate, reference: &Reference) -> StepReport {
+        let mut times = StageTimes::default();
+        let mut report = StepReport {
+            status: SqpStatus::InfeasibleStart,
+            qp_status: QpStatus::InvalidData,
+            qp_iterations: 0,
+            alpha: 0.0,
+            step_norm: 0.0,
+            penalty: self.penalty,
+            eval: Evaluation::default(),
+            times,
+        };
+        if !it.is_finite() {
+            return report;
+        }
+        let t = Instant::now();
+        ocp.linearize(it, reference, &mut self.qp);
+        times.linearize_ns = elapsed_ns(t);
+
+        let t = Instant::now();
+        let qp_status = self.backend.solve(&self.qp, &mut self.sol);
+        times.solve_ns = elapsed_ns(t);
+        report.qp_status = qp_status;
+        report.qp_iterations = self.sol.iterations;
+        if !qp_status.is_usable() {
+            report.status = SqpStatus::QpFailed;
+            report.eval = ocp.evaluate(it, reference);
+            report.times = times;
+            return report;
+        }
+
+        let t = Instant::now();
+        let step_norm = self.step_norm();
+        self.penalty = self
+            .penalty
+            .max(self.settings.penalty_margin * self.multiplier_norm())
+            .max(self.settings.penalty_min);
+        let nu = self.penalty;
+        let eval0 = ocp.evaluate(it, reference);
+        let phi0 = eval0.cost + nu * eval0.violation;
+        // Directional derivative of φ along the QP step (N&W eq. 18.29).
+        let slope = self.cost_slope() - nu * eval0.violation;
+        let mut alpha = 1.0;
+        let mut eval = eval0;
+        let mut soc_taken = false;
+        for attempt in 0..=self.settings.max_backtracks {
+            ocp.apply_step(it, &self.sol, alpha, &mut self.trial);
+            eval = ocp.evaluate(&self.trial, reference);
+            let mut phi = eval.cost + nu * eval.violation;
+            let armijo = |phi: f64, a: f64| {
+                phi.is_finite() && phi <= phi0 + self.settings.armijo * a * slope.min(0.0)
+            };
+            if attempt == 0 && !armijo(phi, 1.0) && self.settings.second_order_correction {
+                ocp.second_order_correction(&self.trial, reference, &mut self.qp);
+                let soc_status = self.backend.solve(&self.qp, &mut self.sol_soc);
+                if soc_status.is_usable() {
+                    ocp.apply_step(it, &self.sol_soc, 1.0, &mut self.trial);
+                    let soc_eval = ocp.evaluate(&self.trial, reference);
+                    let soc_phi = soc_eval.cost + nu * soc_eval.violation;
+                    if armijo(soc_phi, 1.0) {
+                        eval = soc_eval;
+                        phi = soc_phi;
+                        soc_taken = true;
+                    } else {
+                        ocp.apply_step(it, &self.sol, alpha, &mut self.trial);
+                    }
+                }
+            }
+            if armijo(phi, alpha) || attempt == self.settings.max_backtracks {
+                break;
+            }
+            alpha *= self.settings.backtrack;
+        }
+        if soc_taken {
+            std::mem::swap(&mut self.sol, &mut self.sol_soc);
+        }
+        if self.trial.is_finite() && eval.cost.is_finite() {
+            it.copy_from(&self.trial);
+        } else {
+            alpha = 0.0;
+            eval = eval0;
+        }
+        times.line_search_ns = elapsed_ns(t);
+
+        let converged = alpha * step_norm <= self.settings.tol_step
+            && eval.max_defect.max(eval.max_infeasibility) <= self.settings.tol_feasibility;
+        report.status = if converged {
+            SqpStatus::Converged
+        } else {
+            SqpStatus::IterationLimit
+        };
+        report.alpha = alpha;
+        report.step_norm = step_norm;
+        report.penalty = nu;
+        report.eval = eval;
+        report.times = times;
+        report
+    }
+
+    /// Iterate to convergence or the iteration limit (offline use). Returns the last
+    /// iteration's report and the number of iterations.
+    pub fn solve(
+        &mut self,
+        ocp: &mut Ocp,
+        it: &mut Iterate,
+        reference: &Reference,
+    ) -> (StepReport, usize) {
+        self.solve_with(ocp, it, reference, |_, _| {})
+    }
+
+    /// [`Sqp::solve`], calling `on_step(iteration, report)` after every iteration.
+    pub fn solve_with(
+        &mut self,
+        ocp: &mut Ocp,
+        it: &mut Iterate,
+        reference: &Reference,
+        mut on_step: impl FnMut(usize, &StepReport),
+    ) -> (StepReport, usize) {
+        let mut last = self.step(ocp, it, reference);
+        on_step(1, &last);
+        let mut iterations = 1;
+        while last.status == SqpStatus::IterationLimit && iterations < self.settings.max_iterations
+        {
+            last = self.step(ocp, it, reference);
+            iterations += 1;
+            on_step(iterations, &last);
+        }
+        (last, iterations)
+    }
+
+    /// ∞-norm of the scaled QP step.
+    fn step_norm(&self) -> f64 {
+        let s = &self.sol;
+        let mut n = s.d_xi.abs();
+        for v in
+            s.dx.iter()
+                .flat_map(|v| v.iter())
+                .chain(s.du.iter().flat_map(|v| v.iter()))
+        {
+            n = n.max(v.abs());
+        }
+        s.d_y.iter().fold(n, |a, v| a.max(v.abs()))
+    }
+
+    /// ∞-norm of all multipliers.
+    fn multiplier_norm(&self) -> f64 {
+        let s = &self.sol;
+        let vecs = s
+            .lambda_dyn
+            .iter()
+            .flat_map(|v| v.iter())
+            .chain(s.mu_u.iter().flat_map(|v| v.iter()));
+        let scalars = s
+            .mu_node
+            .iter()
+            .chain(&s.mu_cvar_plus)
+            .chain(&s.mu_cvar_minus)
+            .chain(&s.mu_y)
+            .chain(std::iter::once(&s.mu_sum));
+        vecs.chain(scalars).fold(0.0, |a: f64, v| a.max(v.abs()))
+    }
+
+    /// Gradient of the cost along the step: `gᵀΔ` (the QP's linear term is the cost gradient).
+    fn cost_slope(&self) -> f64 {
+        let (q, s) = (&self.qp, &self.sol);
+        let mut d = q.g_xi * s.d_xi;
+        for (g, x) in q.gx.iter().zip(&s.dx) {
+            d += g.dot(x);
+        }
+        for (g, u) in q.gu.iter().zip(&s.du) {
+            d += g.dot(u);
+        }
+        for (g, y) in q.g_y.iter().zip(&s.d_y) {
+            d += g * y;
+        }
+        d
+    }
+}

@@ -1,0 +1,113 @@
+//! Allocations per real-time tick after warm-up: none from ramp's own code, and exactly the
+//! pinned number from inside clarabel (its per-solve timers), so that any new one fails.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use controller::ocp::{Ocp, Scaling};
+use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
+use controller::qp::{MpcQp, QpBackend, QpSolution};
+use controller::reference::ReferenceFile;
+use controller::rti::Rti;
+use controller::settings::MpcSettings;
+use controller::sqp::SqpSettings;
+use model::vehicle::ix;
+use model::{TireSets, VehicleConfig};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let r = f();
+    (r, ALLOCATIONS.load(Ordering::Relaxed) - before)
+}
+
+/// clarabel 0.11 allocates once per `solve()` (its timers); measured on its own below.
+const CLARABEL_ALLOCATIONS_PER_SOLVE: usize = 1;
+
+#[test]
+fn nominal_tick_allocates_only_inside_clarabel() {
+    let veh = VehicleConfig::builtin();
+    let settings = MpcSettings::default();
+    let ocp = Ocp::new(
+        veh.chassis,
+        veh.limits,
+        vec![TireSets::builtin().nominal],
+        settings.ocp(),
+        Scaling::default(),
+    )
+    .unwrap();
+    let file = ReferenceFile::builtin();
+    let reference = file
+        .reference("builtin", settings.planning_margin_m)
+        .unwrap();
+    let mut rti: Rti<ClarabelBackend> = Rti::new(
+        ocp.clone(),
+        reference.clone(),
+        &ClarabelSettings::default(),
+        SqpSettings::default(),
+    )
+    .unwrap();
+
+    // The state advances along the racing line at 100 Hz, so every tick shifts the plan.
+    let state_at = |s: f64| {
+        let mut x = reference.at(s).x;
+        x[ix::T] = s;
+        x
+    };
+    let mut s = 10.0;
+    for _ in 0..20 {
+        rti.tick(&state_at(s));
+        s += 0.25;
+    }
+    let ticks = 500;
+    let (fresh, total) = count(|| {
+        let mut fresh = 0;
+        for _ in 0..ticks {
+            if rti.tick(&state_at(s)).status.is_fresh() {
+                fresh += 1;
+            }
+            s += 0.25;
+        }
+        fresh
+    });
+    assert_eq!(fresh, ticks, "every tick should plan");
+
+    // clarabel alone, on the same QP: its own allocations per solve.
+    let mut backend = ClarabelBackend::setup(ocp.dims(), &ClarabelSettings::default()).unwrap();
+    let mut qp = MpcQp::new(*ocp.dims()).unwrap();
+    let mut ocp2 = ocp.clone();
+    ocp2.linearize(rti.iterate(), &reference, &mut qp);
+    let mut sol = QpSolution::new(ocp.dims());
+    backend.solve(&qp, &mut sol);
+    let (_, per_solve) = count(|| backend.solve(&qp, &mut sol));
+    assert_eq!(
+        per_solve, CLARABEL_ALLOCATIONS_PER_SOLVE,
+        "clarabel's allocations per solve changed"
+    );
+
+    // One QP per tick: everything counted came from inside clarabel.
+    assert_eq!(
+        total,
+        ticks * CLARABEL_ALLOCATIONS_PER_SOLVE,
+        "ramp's own code allocated in a tick"
+    );
+}

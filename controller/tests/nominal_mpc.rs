@@ -1,0 +1,188 @@
+//! The nominal minimum-time MPC on clarabel: KKT conditions at convergence, the real-time
+//! iteration's fixed point and recovery from a perturbation, and clear statuses for states
+//! it cannot plan from.
+
+use controller::ocp::{Iterate, Ocp, Scaling};
+use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
+use controller::qp::{MpcQp, kkt};
+use controller::reference::{Reference, ReferenceFile};
+use controller::rti::{PlanStatus, Rti};
+use controller::settings::MpcSettings;
+use controller::sqp::{Sqp, SqpSettings, SqpStatus};
+use model::vehicle::ix;
+use model::{NX, TireSets, VehicleConfig};
+
+fn setup() -> (Ocp, Reference, MpcSettings) {
+    let veh = VehicleConfig::builtin();
+    let settings = MpcSettings::default();
+    let ocp = Ocp::new(
+        veh.chassis,
+        veh.limits,
+        vec![TireSets::builtin().nominal],
+        settings.ocp(),
+        Scaling::default(),
+    )
+    .unwrap();
+    let reference = ReferenceFile::builtin()
+        .reference("builtin", settings.planning_margin_m)
+        .unwrap();
+    (ocp, reference, settings)
+}
+
+/// The path state on the racing line at `s` (time state zero, `s` in slot 7).
+fn state_on_line(reference: &Reference, s: f64) -> [f64; NX] {
+    let mut x = reference.at(s).x;
+    x[ix::T] = s;
+    x
+}
+
+fn rti() -> Rti<ClarabelBackend> {
+    let (ocp, reference, _) = setup();
+    Rti::new(
+        ocp,
+        reference,
+        &ClarabelSettings::default(),
+        SqpSettings::default(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn converged_ocp_satisfies_kkt() {
+    let (mut ocp, reference, _) = setup();
+    let mut rti = rti();
+    // Start the iterate the way the controller does: from the reference at s0.
+    let mut state = state_on_line(&reference, 140.0);
+    state[ix::E] += 0.3;
+    rti.tick(&state);
+    let mut it = Iterate::new(ocp.dims());
+    it.copy_from(rti.iterate());
+    let mut sqp: Sqp<ClarabelBackend> =
+        Sqp::new(&ocp, &ClarabelSettings::default(), SqpSettings::default()).unwrap();
+    let (report, iterations) = sqp.solve(&mut ocp, &mut it, &reference);
+    assert_eq!(
+        report.status,
+        SqpStatus::Converged,
+        "after {iterations}: {report:?}"
+    );
+    assert!(report.eval.max_defect < 1e-7 && report.eval.max_infeasibility < 1e-7);
+
+    // KKT of the NLP: the QP linearized at the solution, with zero step and the last
+    // multipliers, is stationary, feasible and complementary.
+    let mut qp = MpcQp::new(*ocp.dims()).unwrap();
+    ocp.linearize(&it, &reference, &mut qp);
+    let mut sol = sqp.solution().clone();
+    sol.dx.iter_mut().for_each(|v| v.fill(0.0));
+    sol.du.iter_mut().for_each(|v| v.fill(0.0));
+    let r = kkt::residuals(&qp, &sol);
+    assert!(r.stationarity < 1e-4, "{r:?}");
+    assert!(
+        r.primal_equality < 1e-6 && r.primal_inequality < 1e-6,
+        "{r:?}"
+    );
+    assert!(r.dual_sign < 1e-9 && r.complementarity < 1e-5, "{r:?}");
+    // The plan respects the track bounds and the actuator limits.
+    let veh = VehicleConfig::builtin();
+    for k in 1..=ocp.dims().horizon {
+        let x = it.x[ocp.dims().node(0, k)];
+        let p = reference.at(it.s0 + k as f64 * ocp.settings().ds_m);
+        assert!(p.e_min - 1e-6 <= x[ix::E] && x[ix::E] <= p.e_max + 1e-6);
+        for r in 0..3 {
+            assert!(
+                veh.limits.lower()[r] - 1e-6 <= it.u[k][r]
+                    && it.u[k][r] <= veh.limits.upper()[r] + 1e-6
+            );
+        }
+    }
+}
+
+#[test]
+fn real_time_iteration_reaches_a_fixed_point_and_recovers_from_a_perturbation() {
+    let (_, reference, _) = setup();
+    let mut rti = rti();
+    let state = state_on_line(&reference, 60.0);
+    // Ticks from the same state are SQP iterations on one problem: they settle.
+    let mut last = f64::INFINITY;
+    for _ in 0..60 {
+        let plan = rti.tick(&state);
+        assert!(plan.status.is_fresh(), "{:?}", plan.status);
+        last = plan.step;
+    }
+    assert!(last < 1e-5, "step at the end {last}");
+    let settled = rti.plan().clone();
+    // A converged plan is a fixed point: one more tick changes nothing.
+    rti.tick(&state);
+    let p = rti.plan();
+    for k in 0..p.u.len() {
+        for r in 0..3 {
+            assert!((p.u[k][r] - settled.u[k][r]).abs() < 1e-4 * (1.0 + settled.u[k][r].abs()));
+        }
+    }
+    // Perturb the car 0.8 m to the side; the iteration converges to the new solution.
+    let mut moved = state;
+    moved[ix::E] += 0.8;
+    let mut steps = Vec::new();
+    for _ in 0..40 {
+        steps.push(rti.tick(&moved).step);
+    }
+    assert!(
+        steps[0] > 1e-3,
+        "the perturbation should move the plan: {steps:?}"
+    );
+    assert!(steps[39] < 1e-5, "steps {steps:?}");
+    assert!(
+        rti.plan().x[1][ix::E] > settled.x[1][ix::E],
+        "plan did not start from the new state"
+    );
+}
+
+#[test]
+fn invalid_and_infeasible_states_keep_the_last_plan() {
+    let (_, reference, _) = setup();
+    let mut rti = rti();
+    let good = state_on_line(&reference, 60.0);
+    rti.tick(&good);
+    let before = rti.plan().clone();
+    for bad in [
+        {
+            let mut x = good;
+            x[ix::V] = f64::NAN;
+            x
+        },
+        {
+            let mut x = good;
+            x[ix::V] = -3.0;
+            x
+        },
+        {
+            let mut x = good;
+            x[ix::BETA] = 3.0;
+            x
+        },
+    ] {
+        let plan = rti.tick(&bad);
+        assert_eq!(plan.status, PlanStatus::HeldInvalidState);
+        assert_eq!(plan.u, before.u);
+        assert_eq!(plan.s0, before.s0);
+    }
+    // 30 m off the line: no plan can bring it inside the bounds at the next node.
+    let mut off = good;
+    off[ix::E] = 30.0;
+    off[ix::T] = 63.0;
+    let plan = rti.tick(&off);
+    assert_eq!(
+        plan.status,
+        PlanStatus::HeldQpFailed,
+        "{:?}",
+        plan.qp_status
+    );
+    assert!(plan.u.iter().flatten().all(|v| v.is_finite()));
+    assert!(
+        (plan.s0 - 63.0).abs() < 1e-12,
+        "the held plan is shifted to the new s0"
+    );
+    // And it plans again once the state is good.
+    let mut back = good;
+    back[ix::T] = 66.0;
+    assert!(rti.tick(&back).status.is_fresh());
+}
