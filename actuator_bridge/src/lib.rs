@@ -1,1 +1,21 @@
-//! 1 kHz actuator interpolation of the newest plan.
+//! 1 kHz actuator interpolation of the newest plan (DESIGN.md §5).
+//!
+//! ```text
+//! Plan ──set_plan──▶ ┐
+//!                    Actuator::step(now, newest state) ──▶ ActuatorCommand (δ, τ_engine, τ_brake,r, τ_brake,f, mode)
+//! VehicleState ────▶ ┘
+//! ```
+//!
+//! The library logic of the `actuator_bridge` process, also called in-process by the
+//! lock-step simulator: [`Actuator`] dead-reckons `s` between states, interpolates the plan's
+//! controls there, splits and clamps them, and watches the plan's age: `Tracking` → `Stale`
+//! (still interpolating, flagged) → `Fallback` (engine off, controlled braking, the last
+//! plan's steering plus a lateral hold), and `NoPlan` before the first plan. It implements
+//! [`shared_types::rt::Task`]; nothing in `step` or `set_plan` allocates. See [`Actuator`] for
+//! the policies and [`ActuatorSettings`] for the thresholds and their defaults.
+
+mod actuator;
+mod settings;
+
+pub use actuator::{Actuator, ActuatorStats, PlanReject, Tick, control_at};
+pub use settings::{ActuatorSettings, SettingsError};

@@ -2,10 +2,14 @@
 //! structured QP (`ocp`), the QP backends (`qp`), sequential quadratic programming (`sqp`) and
 //! the reference it plans against (`reference`).
 
+pub mod lqr;
 pub mod ocp;
+pub mod planner;
 pub mod qp;
 pub mod racing_line;
 pub mod reference;
+pub mod risk;
 pub mod rti;
 pub mod settings;
 pub mod sqp;
+pub mod wire;

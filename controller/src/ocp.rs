@@ -68,6 +68,11 @@ pub struct OcpSettings {
     pub initial: InitialNode,
     /// CVaR level `α ∈ (0, 1]` (used when there are particles).
     pub alpha: f64,
+    /// Cost per metre of the CVaR constraint's violation (its elastic slack σ), an exact
+    /// penalty when larger than the constraint's multiplier; 0 makes the constraint hard.
+    pub cvar_slack_weight: f64,
+    /// Cost per metre of the nominal's track-bound violation (elastic slack); 0: hard.
+    pub track_slack_weight: f64,
 }
 
 /// An SQP iterate in physical units: every chain's states, the nominal controls and the risk
@@ -84,6 +89,11 @@ pub struct Iterate {
     pub xi: f64,
     /// CVaR excesses `y^i ≥ 0` [m], `[i − 1]`.
     pub y: Vec<f64>,
+    /// Elastic slack `σ ≥ 0` of the CVaR constraint [m].
+    pub sigma: f64,
+    /// Elastic slacks `≥ 0` of the nominal node rows (track bounds) [m],
+    /// `[dims.node_row(k, j)]`.
+    pub node_slack: Vec<f64>,
 }
 
 impl Iterate {
@@ -95,6 +105,8 @@ impl Iterate {
             u: vec![[0.0; NU]; dims.horizon + 1],
             xi: 0.0,
             y: vec![0.0; dims.particles],
+            sigma: 0.0,
+            node_slack: vec![0.0; dims.horizon * dims.node_rows],
         }
     }
 
@@ -105,15 +117,19 @@ impl Iterate {
         self.u.copy_from_slice(&other.u);
         self.xi = other.xi;
         self.y.copy_from_slice(&other.y);
+        self.sigma = other.sigma;
+        self.node_slack.copy_from_slice(&other.node_slack);
     }
 
     /// Whether every entry is finite.
     pub fn is_finite(&self) -> bool {
         self.s0.is_finite()
             && self.xi.is_finite()
+            && self.sigma.is_finite()
             && self.x.iter().flatten().all(|v| v.is_finite())
             && self.u.iter().flatten().all(|v| v.is_finite())
             && self.y.iter().all(|v| v.is_finite())
+            && self.node_slack.iter().all(|v| v.is_finite())
     }
 }
 
@@ -148,6 +164,8 @@ pub struct Ocp {
     refs: Vec<RefPoint>,
     /// Adhesion margins at the nominal nodes and their gradients, `[k][axle]`.
     adhesion: Vec<[(f64, [f64; NX + NU]); 2]>,
+    /// Saturation slopes of the chains' controls at the nodes, `[dims.node(i, k)]`.
+    slopes: Vec<[f64; NU]>,
     /// Nominal states and controls the adhesion rows were linearized at, `[k]`.
     base_x: Vec<[f64; NX]>,
     base_u: Vec<[f64; NU]>,
@@ -214,6 +232,7 @@ impl Ocp {
             nodes: vec![zero_node; dims.chains() * (n + 1)],
             refs: vec![zero_ref; n + 1],
             adhesion: vec![[(0.0, [0.0; NX + NU]); 2]; n + 1],
+            slopes: vec![[1.0; NU]; dims.chains() * (n + 1)],
             base_x: vec![[0.0; NX]; n + 1],
             base_u: vec![[0.0; NU]; n + 1],
             theta,
@@ -272,11 +291,31 @@ impl Ocp {
         s0 + k as f64 * self.settings.ds_m
     }
 
-    /// The control applied along chain `i` at node `k`: `ū_k − K^i_k (x^i_k − x̄_k)`.
+    /// The control applied along chain `i` at node `k`: `ū_k − K^i_k (x^i_k − x̄_k)`, held
+    /// within the actuator limits (see [`Ocp::chain_control_and_slope`]).
     pub fn chain_control(&self, it: &Iterate, i: usize, k: usize) -> [f64; NU] {
+        self.chain_control_and_slope(it, i, k).0
+    }
+
+    /// The chain's control and, per control, the slope of the saturation (1 inside the
+    /// actuator limits, 0 where the feedback law is clamped).
+    ///
+    /// The paper leaves the particles' closed-loop controls unconstrained (its Remark on
+    /// closed-loop propagation) and mentions saturating them in the dynamics as the
+    /// alternative. ramp saturates: unconstrained, the LQR feedback of a sliding particle asks
+    /// for torques the car cannot make — a positive "front brake" torque, which the brake
+    /// model would turn into a driving force, or more than the engine has — and the particle
+    /// then runs away from anything the car could do. The clamp's derivative is its exact
+    /// sub-gradient (DESIGN.md §1 allows that for non-smooth maps).
+    pub fn chain_control_and_slope(
+        &self,
+        it: &Iterate,
+        i: usize,
+        k: usize,
+    ) -> ([f64; NU], [f64; NU]) {
         let u = it.u[k];
         if i == 0 {
-            return u;
+            return (u, [1.0; NU]);
         }
         let (xi, xn) = (&it.x[self.dims.node(i, k)], &it.x[self.dims.node(0, k)]);
         let g = self.gain(i, k);
@@ -286,7 +325,88 @@ impl Ocp {
                 *o -= g[(r, c)] * (xi[c] - xn[c]);
             }
         }
-        out
+        let (lo, hi) = (self.limits.lower(), self.limits.upper());
+        let mut slope = [1.0; NU];
+        for r in 0..NU {
+            if out[r] < lo[r] || out[r] > hi[r] {
+                slope[r] = 0.0;
+                out[r] = out[r].clamp(lo[r], hi[r]);
+            }
+        }
+        (out, slope)
+    }
+
+    /// Re-simulate every particle from node 0 under its closed-loop law along the iterate's
+    /// nominal `(x̄, ū)`: each interval's trapezoidal equation is solved for `x^i_{k+1}` by
+    /// Newton's method (the feedback and its saturation included), so the particles start
+    /// the SQP iteration free of dynamics defects.
+    ///
+    /// Why: with one SQP iteration per tick, particle defects that a step leaves behind are
+    /// shifted into the next tick and pile up (DESIGN.md §4 saw "defects of several units");
+    /// in the turn they grow until the QP no longer describes the particles at all.
+    /// Re-simulating keeps the multiple-shooting QP of the paper but starts each tick from
+    /// consistent particles. A particle whose simulation fails (Newton does not converge,
+    /// or it leaves the model's range: it spins) keeps its shifted guess from that node on.
+    /// Returns the number of particles that could not be simulated to the end.
+    pub fn simulate_particles(&self, it: &mut Iterate, reference: &Reference) -> usize {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let ds = self.settings.ds_m;
+        let h = 0.5 * ds;
+        let mut failed = 0;
+        for i in 1..=m {
+            let theta = self.theta[i];
+            let kappa0 = reference.kappa(self.s_node(it.s0, 0));
+            let u0 = self.chain_control(it, i, 0);
+            let mut xp_k = vehicle::path_derivative(
+                &self.veh,
+                &it.x[self.dims.node(i, 0)],
+                &u0,
+                &theta,
+                kappa0,
+            );
+            'nodes: for k in 0..n {
+                let kappa = reference.kappa(self.s_node(it.s0, k + 1));
+                let x_k = it.x[self.dims.node(i, k)];
+                let idx = self.dims.node(i, k + 1);
+                let mut converged = false;
+                for _ in 0..8 {
+                    let (u, slope) = self.chain_control_and_slope(it, i, k + 1);
+                    let lin = trapezoid::linearize_node(&self.veh, &it.x[idx], &u, &theta, kappa);
+                    let x = it.x[idx];
+                    let f = VecX::from_fn(|r, _| x[r] - x_k[r] - h * (xp_k[r] + lin.xp[r]));
+                    let scaled =
+                        (0..NX).fold(0.0_f64, |a, r| a.max((f[r] / self.scale.x[r]).abs()));
+                    if !scaled.is_finite() {
+                        break;
+                    }
+                    if scaled < 1e-10 {
+                        xp_k = lin.xp.into();
+                        converged = true;
+                        break;
+                    }
+                    // ∂f/∂x_{k+1} with u_{k+1} = sat(ū − K (x − x̄)).
+                    let d = nalgebra::Matrix3::from_diagonal(&VecU::from(slope));
+                    let jac =
+                        MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
+                    let Some(step) = jac.lu().solve(&f) else {
+                        break;
+                    };
+                    for r in 0..NX {
+                        it.x[idx][r] -= step[r];
+                    }
+                }
+                let x = it.x[idx];
+                if !converged
+                    || !crate::rti::state_is_plausible(&[
+                        x[0], x[1], x[2], x[3], x[4], x[5], x[6], 0.0,
+                    ])
+                {
+                    failed += 1;
+                    break 'nodes;
+                }
+            }
+        }
+        failed
     }
 
     /// Linearize at `it` and write every value of `qp` (its dimensions must be `self.dims()`).
@@ -299,8 +419,9 @@ impl Ocp {
         }
         for i in 0..=m {
             for k in 0..=n {
-                let u = self.chain_control(it, i, k);
+                let (u, slope) = self.chain_control_and_slope(it, i, k);
                 let idx = self.dims.node(i, k);
+                self.slopes[idx] = slope;
                 self.nodes[idx] = trapezoid::linearize_node(
                     &self.veh,
                     &it.x[idx],
@@ -341,6 +462,11 @@ impl Ocp {
                     &self.nodes[b_idx],
                 );
                 let blk = &mut qp.dynamics[self.dims.interval(i, k)];
+                // Through a clamped control the chain does not feel ū or the feedback.
+                let sat =
+                    |idx: usize| nalgebra::Matrix3::from_diagonal(&VecU::from(self.slopes[idx]));
+                let du_k = lin.du_k * sat(a_idx);
+                let du_k1 = lin.du_k1 * sat(b_idx);
                 if i == 0 {
                     blk.a = row * lin.dx_k * sx;
                     blk.c = row * lin.dx_k1 * sx;
@@ -348,15 +474,15 @@ impl Ocp {
                     blk.dn = MatXX::zeros();
                 } else {
                     // Δu^i = Δū − K (Δx^i − Δx̄): the feedback folds into the state blocks.
-                    let bk: MatXX = lin.du_k * self.gain(i, k);
-                    let dk: MatXX = lin.du_k1 * self.gain(i, k + 1);
+                    let bk: MatXX = du_k * self.gain(i, k);
+                    let dk: MatXX = du_k1 * self.gain(i, k + 1);
                     blk.a = row * (lin.dx_k - bk) * sx;
                     blk.c = row * (lin.dx_k1 - dk) * sx;
                     blk.bn = row * bk * sx;
                     blk.dn = row * dk * sx;
                 }
-                blk.b = row * lin.du_k * su;
-                blk.d = row * lin.du_k1 * su;
+                blk.b = row * du_k * su;
+                blk.d = row * du_k1 * su;
                 blk.rhs = -(row * lin.f);
             }
         }
@@ -409,6 +535,7 @@ impl Ocp {
             }
         }
         qp.h_xi = rho;
+        qp.h_node_slack = rho;
         qp.g_xi = 0.0;
         qp.h_y = rho;
         qp.g_y.iter_mut().for_each(|g| *g = 0.0);
@@ -428,8 +555,12 @@ impl Ocp {
             e_row.cx = VecX::zeros();
             e_row.cx[ix::E] = sx[ix::E];
             e_row.cu = VecU::zeros();
-            e_row.lo = self.refs[k].e_min - x[ix::E];
-            e_row.hi = self.refs[k].e_max - x[ix::E];
+            // Soft bounds: `e_min − s ≤ e ≤ e_max + s`, in step form around the iterate.
+            let slack = it.node_slack[self.dims.node_row(k, 0)];
+            e_row.lo = self.refs[k].e_min - slack - x[ix::E];
+            e_row.hi = self.refs[k].e_max + slack - x[ix::E];
+            e_row.soft_weight = self.settings.track_slack_weight;
+            e_row.slack_lo = -slack;
         }
         if !self.settings.adhesion {
             return;
@@ -462,6 +593,8 @@ impl Ocp {
                     cu: VecU::from_fn(|j, _| grad[NX + j] * su[j]),
                     lo: f64::NEG_INFINITY,
                     hi: -g,
+                    soft_weight: 0.0,
+                    slack_lo: 0.0,
                 };
             }
         }
@@ -485,7 +618,35 @@ impl Ocp {
                 cv.b_minus[j] = -(-(e - mid) - half - it.xi - y);
             }
         }
-        cv.b_sum = -sum;
+        let elastic = self.settings.cvar_slack_weight > 0.0;
+        cv.slack_weight = self.settings.cvar_slack_weight;
+        cv.sigma_lo = -it.sigma;
+        cv.h_sigma = self.settings.proximal;
+        cv.b_sum = -(sum - if elastic { it.sigma } else { 0.0 });
+    }
+
+    /// The scaled dynamics residuals of every chain's intervals, `out[dims.interval(i, k)]`
+    /// (what the QP's dynamics rows linearize).
+    pub fn residuals(&self, it: &Iterate, reference: &Reference, out: &mut [VecX]) {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        let ds = self.settings.ds_m;
+        for i in 0..=m {
+            let mut xp_prev = [0.0; NX];
+            for k in 0..=n {
+                let kappa = reference.kappa(self.s_node(it.s0, k));
+                let x = &it.x[self.dims.node(i, k)];
+                let u = self.chain_control(it, i, k);
+                let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], kappa);
+                if k > 0 {
+                    let xk = &it.x[self.dims.node(i, k - 1)];
+                    let f = &mut out[self.dims.interval(i, k - 1)];
+                    for r in 0..NX {
+                        f[r] = (x[r] - xk[r] - 0.5 * ds * (xp_prev[r] + xp[r])) / self.scale.x[r];
+                    }
+                }
+                xp_prev = xp;
+            }
+        }
     }
 
     /// Cost and constraint violation of `it` (the merit function's parts), with `reference`.
@@ -532,8 +693,13 @@ impl Ocp {
                     continue;
                 }
                 if i == 0 {
-                    add_violation(x[ix::E] - rf.e_max, false, &mut ev);
-                    add_violation(rf.e_min - x[ix::E], false, &mut ev);
+                    let slack = it.node_slack[self.dims.node_row(k, 0)];
+                    let w = self.settings.track_slack_weight;
+                    let s = if w > 0.0 { slack } else { 0.0 };
+                    add_violation(x[ix::E] - rf.e_max - s, false, &mut ev);
+                    add_violation(rf.e_min - s - x[ix::E], false, &mut ev);
+                    add_violation(-slack, false, &mut ev);
+                    ev.cost += w * s;
                 } else {
                     let (mid, half) = mid_half(&rf);
                     let y = it.y[i - 1];
@@ -551,10 +717,18 @@ impl Ocp {
         }
         if m > 0 {
             let sum: f64 = it.y.iter().sum();
-            add_violation(m as f64 * self.settings.alpha * it.xi + sum, false, &mut ev);
+            let (sigma, w) = (it.sigma, self.settings.cvar_slack_weight);
+            let slack = if w > 0.0 { sigma } else { 0.0 };
+            add_violation(
+                m as f64 * self.settings.alpha * it.xi + sum - slack,
+                false,
+                &mut ev,
+            );
             for &y in &it.y {
                 add_violation(-y, false, &mut ev);
             }
+            add_violation(-sigma, false, &mut ev);
+            ev.cost += w * slack;
         }
         if self.settings.adhesion {
             for k in 1..=n {
@@ -654,6 +828,14 @@ impl Ocp {
             }
         }
         out.xi = it.xi + alpha * sol.d_xi;
+        out.sigma = it.sigma + alpha * sol.d_sigma;
+        for (o, (s, d)) in out
+            .node_slack
+            .iter_mut()
+            .zip(it.node_slack.iter().zip(&sol.d_node_slack))
+        {
+            *o = s + alpha * d;
+        }
         for (o, (y, d)) in out.y.iter_mut().zip(it.y.iter().zip(&sol.d_y)) {
             *o = y + alpha * d;
         }

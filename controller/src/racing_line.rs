@@ -215,6 +215,8 @@ pub fn solve_with(
         adhesion: true,
         initial: InitialNode::Periodic,
         alpha: 1.0,
+        cvar_slack_weight: 0.0,
+        track_slack_weight: 0.0,
     };
     let mut ocp = Ocp::new(
         *veh,

@@ -61,6 +61,8 @@ pub struct Plan {
     pub qp_iterations: u32,
     /// Largest scaled dynamics defect of the new iterate.
     pub max_defect: f64,
+    /// Particles whose re-simulation failed this tick (they spin or leave the model's range).
+    pub particles_lost: u32,
     /// Stage times of this tick.
     pub times: StageTimes,
     /// Whole tick [ns].
@@ -80,6 +82,7 @@ impl Plan {
             step: 0.0,
             qp_iterations: 0,
             max_defect: 0.0,
+            particles_lost: 0,
             times: StageTimes::default(),
             tick_ns: 0,
         }
@@ -106,6 +109,8 @@ pub struct Rti<B: QpBackend> {
     shifted: Iterate,
     plan: Plan,
     initialized: bool,
+    /// Re-simulate the particles at the start of every tick ([`Ocp::simulate_particles`]).
+    resimulate: bool,
 }
 
 impl<B: QpBackend> Rti<B> {
@@ -126,6 +131,7 @@ impl<B: QpBackend> Rti<B> {
             sqp,
             reference,
             initialized: false,
+            resimulate: dims.particles > 0,
         })
     }
 
@@ -153,11 +159,31 @@ impl<B: QpBackend> Rti<B> {
         self.sqp.backend_name()
     }
 
+    /// Whether particles are re-simulated at the start of each tick (default: yes when
+    /// there are particles).
+    pub fn set_resimulate(&mut self, on: bool) {
+        self.resimulate = on;
+    }
+
     /// Forget the warm start; the next tick starts from the reference.
     pub fn reset(&mut self) {
         self.initialized = false;
         self.plan.status = PlanStatus::Empty;
         self.sqp.reset_penalty();
+    }
+
+    /// Prepare the warm start before the loop starts (the car waiting at the line): from the
+    /// reference at the state's `s`, run up to `iterations` SQP iterations at that state, as
+    /// many ticks would. Offline use; the real-time loop then continues from this plan.
+    pub fn prime(&mut self, state: &[f64; NX], iterations: usize) -> &Plan {
+        self.reset();
+        for _ in 0..iterations.max(1) {
+            let status = self.tick(state).status;
+            if status == PlanStatus::Converged || !status.is_fresh() {
+                break;
+            }
+        }
+        &self.plan
     }
 
     /// One tick from the path state `x = (r, v, β, ω_r, ΔF_z, e, Δφ, s)` (the 8th entry is
@@ -190,6 +216,10 @@ impl<B: QpBackend> Rti<B> {
             self.it.x[self.ocp.dims().node(i, 0)] = x_init;
         }
         self.it.u[0] = u_init;
+        if self.resimulate {
+            self.plan.particles_lost =
+                self.ocp.simulate_particles(&mut self.it, &self.reference) as u32;
+        }
 
         let report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
         self.initialized = true;
@@ -237,6 +267,8 @@ impl<B: QpBackend> Rti<B> {
         }
         self.it.xi = 0.0;
         self.it.y.iter_mut().for_each(|y| *y = 0.0);
+        self.it.sigma = 0.0;
+        self.it.node_slack.iter_mut().for_each(|s| *s = 0.0);
     }
 }
 
@@ -285,6 +317,20 @@ pub fn shift(ocp: &Ocp, old: &Iterate, s0: f64, out: &mut Iterate) {
     }
     out.xi = old.xi;
     out.y.copy_from_slice(&old.y);
+    out.sigma = old.sigma;
+    // Node slacks move with their nodes; the new tail starts without slack.
+    let rows = dims.node_rows;
+    for k in 1..=n {
+        let p = k as f64 + offset;
+        let src = p.round() as usize;
+        for j in 0..rows {
+            out.node_slack[dims.node_row(k, j)] = if (1..=n).contains(&src) {
+                old.node_slack[dims.node_row(src, j)]
+            } else {
+                0.0
+            };
+        }
+    }
 }
 
 /// A state the model can be linearized at: finite, moving forward at a racing speed, with
@@ -297,5 +343,10 @@ pub fn state_is_plausible(x: &[f64; NX]) -> bool {
         && x[ix::R].abs() < 5.0
         && (-50.0..=2000.0).contains(&x[ix::OMEGA_R])
         && x[ix::D_FZ].abs() < 20_000.0
-        && x[ix::E].abs() < 100.0
+        && x[ix::E].abs() <= MAX_LATERAL_OFFSET_M
 }
+
+/// Largest `|e|` [m] from the reference a state may have: the track is 6 m wide either side
+/// of its centerline and the racing line stays within 5 m of it, so `|e| ≤ 11 m` on track;
+/// beyond 20 m the pose or the map is wrong (the estimator bridge uses the same bound).
+pub const MAX_LATERAL_OFFSET_M: f64 = 20.0;

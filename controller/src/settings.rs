@@ -30,6 +30,11 @@ pub struct MpcSettings {
     pub planning_margin_m: f64,
     /// CVaR level `α` of the risk-averse MPC.
     pub alpha: f64,
+    /// Cost [s per m] of violating the CVaR constraint (elastic slack); 0 makes it hard.
+    pub cvar_slack_weight: f64,
+    /// Cost [s per m] of the nominal plan leaving the planning bounds (elastic slack, per
+    /// node); 0 makes the bounds hard.
+    pub track_slack_weight: f64,
 }
 
 impl Default for MpcSettings {
@@ -48,8 +53,15 @@ impl Default for MpcSettings {
                 time: 1.0,
             },
             proximal: 1e-3,
-            planning_margin_m: 1.0,
+            planning_margin_m: 0.5,
             alpha: 0.1,
+            // A metre of CVaR excess costs far more than any lap time it could buy, so the
+            // slack is zero whenever the constraint can be met (exact penalty); when it
+            // cannot, the QP still has a solution: the least risky plan.
+            cvar_slack_weight: 100.0,
+            // Soft track bounds: a plan from a state outside the planning bounds (the car
+            // pushed wide) still exists and steers back at once, instead of an infeasible QP.
+            track_slack_weight: 100.0,
         }
     }
 }
@@ -85,6 +97,12 @@ impl MpcSettings {
         if !(self.alpha > 0.0 && self.alpha <= 1.0) {
             return bad("alpha", "must be in (0, 1]");
         }
+        if !(self.cvar_slack_weight.is_finite() && self.cvar_slack_weight >= 0.0) {
+            return bad("cvar_slack_weight", "must be finite and non-negative");
+        }
+        if !(self.track_slack_weight.is_finite() && self.track_slack_weight >= 0.0) {
+            return bad("track_slack_weight", "must be finite and non-negative");
+        }
         Ok(())
     }
 
@@ -98,6 +116,8 @@ impl MpcSettings {
             adhesion: false,
             initial: InitialNode::Fixed,
             alpha: self.alpha,
+            cvar_slack_weight: self.cvar_slack_weight,
+            track_slack_weight: self.track_slack_weight,
         }
     }
 }

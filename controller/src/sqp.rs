@@ -284,7 +284,7 @@ impl<B: QpBackend> Sqp<B> {
     /// ∞-norm of the scaled QP step.
     fn step_norm(&self) -> f64 {
         let s = &self.sol;
-        let mut n = s.d_xi.abs();
+        let mut n = s.d_xi.abs().max(s.d_sigma.abs());
         for v in
             s.dx.iter()
                 .flat_map(|v| v.iter())
@@ -292,7 +292,10 @@ impl<B: QpBackend> Sqp<B> {
         {
             n = n.max(v.abs());
         }
-        s.d_y.iter().fold(n, |a, v| a.max(v.abs()))
+        s.d_y
+            .iter()
+            .chain(&s.d_node_slack)
+            .fold(n, |a, v| a.max(v.abs()))
     }
 
     /// ∞-norm of all multipliers.
@@ -309,7 +312,8 @@ impl<B: QpBackend> Sqp<B> {
             .chain(&s.mu_cvar_plus)
             .chain(&s.mu_cvar_minus)
             .chain(&s.mu_y)
-            .chain(std::iter::once(&s.mu_sum));
+            .chain(&s.mu_node_slack)
+            .chain([&s.mu_sum, &s.mu_sigma]);
         vecs.chain(scalars).fold(0.0, |a: f64, v| a.max(v.abs()))
     }
 
@@ -325,6 +329,12 @@ impl<B: QpBackend> Sqp<B> {
         }
         for (g, y) in q.g_y.iter().zip(&s.d_y) {
             d += g * y;
+        }
+        if let Some(cv) = &q.cvar {
+            d += cv.slack_weight * s.d_sigma;
+        }
+        for (row, ds) in q.node_rows.iter().zip(&s.d_node_slack) {
+            d += row.soft_weight * ds;
         }
         d
     }

@@ -47,6 +47,33 @@ fn rti() -> Rti<ClarabelBackend> {
     .unwrap()
 }
 
+/// The nominal MPC with hard track bounds (no elastic slack).
+fn rti_hard_bounds() -> Rti<ClarabelBackend> {
+    let veh = VehicleConfig::builtin();
+    let settings = MpcSettings {
+        track_slack_weight: 0.0,
+        ..MpcSettings::default()
+    };
+    let ocp = Ocp::new(
+        veh.chassis,
+        veh.limits,
+        vec![TireSets::builtin().nominal],
+        settings.ocp(),
+        Scaling::default(),
+    )
+    .unwrap();
+    let reference = ReferenceFile::builtin()
+        .reference("builtin", settings.planning_margin_m)
+        .unwrap();
+    Rti::new(
+        ocp,
+        reference,
+        &ClarabelSettings::default(),
+        SqpSettings::default(),
+    )
+    .unwrap()
+}
+
 #[test]
 fn converged_ocp_satisfies_kkt() {
     let (mut ocp, reference, _) = setup();
@@ -165,11 +192,20 @@ fn invalid_and_infeasible_states_keep_the_last_plan() {
         assert_eq!(plan.u, before.u);
         assert_eq!(plan.s0, before.s0);
     }
-    // 30 m off the line: no plan can bring it inside the bounds at the next node.
+    // 30 m off the line is off the track: not a state to plan from.
     let mut off = good;
     off[ix::E] = 30.0;
-    off[ix::T] = 63.0;
-    let plan = rti.tick(&off);
+    assert_eq!(rti.tick(&off).status, PlanStatus::HeldInvalidState);
+
+    // With hard track bounds, 8 m to the right of the line (which runs 1 m from the right
+    // edge here) no plan can be inside them at the next node:
+    // the QP is infeasible, the previous plan stays (shifted) and says so.
+    let mut hard = rti_hard_bounds();
+    hard.tick(&good);
+    let mut wide = good;
+    wide[ix::E] = -8.0;
+    wide[ix::T] = 63.0;
+    let plan = hard.tick(&wide);
     assert_eq!(
         plan.status,
         PlanStatus::HeldQpFailed,
@@ -180,6 +216,13 @@ fn invalid_and_infeasible_states_keep_the_last_plan() {
     assert!(
         (plan.s0 - 63.0).abs() < 1e-12,
         "the held plan is shifted to the new s0"
+    );
+    // With the default soft bounds the same state gets a fresh plan that steers back.
+    let plan = rti.tick(&wide);
+    assert!(plan.status.is_fresh(), "{:?}", plan.status);
+    assert!(
+        plan.x[4][ix::E] > -8.0,
+        "the plan heads back towards the line"
     );
     // And it plans again once the state is good.
     let mut back = good;

@@ -161,8 +161,19 @@ fn unmeetable_cvar_sum_row_is_primal_infeasible() {
     cv.y_lo.fill(0.0);
     cv.m_alpha = 2.0 * 0.3;
     cv.b_sum = -1.0;
+    cv.slack_weight = 0.0;
     let mut sol = QpSolution::new(&d);
     assert_eq!(backend(&d).solve(&qp, &mut sol), QpStatus::PrimalInfeasible);
+
+    // Elastic, the same row is met by its slack, at the least violation it can buy.
+    let cv = qp.cvar.as_mut().unwrap();
+    cv.slack_weight = 50.0;
+    cv.sigma_lo = 0.0;
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(backend(&d).solve(&qp, &mut sol), QpStatus::Solved);
+    assert!(sol.d_sigma >= 1.0 - 1e-6, "slack {}", sol.d_sigma);
+    let r = controller::qp::kkt::relative_residuals(&qp, &sol);
+    assert!(r.max() < 1e-6, "{r:?}");
 }
 
 #[test]
@@ -288,7 +299,9 @@ fn infinite_bounds_match_far_finite_bounds() {
         assert!(count > 5, "seed {seed}: only {count} infinite sides");
         let fin = solve_checked(&mut backend(&d), &far, "far");
         let diff = max_diff(&inf, &fin);
-        assert!(diff <= 1e-5, "seed {seed}: {diff}");
+        // The far rows enlarge ‖b‖, which clarabel's relative stopping tests scale with, so
+        // the two solutions agree to its tolerance on that larger scale.
+        assert!(diff <= 5e-4, "seed {seed}: {diff}");
         // and the multipliers of the infinite sides are exactly zero
         for (k, mu) in inf.mu_u.iter().enumerate() {
             for j in 0..3 {
@@ -324,6 +337,19 @@ fn iteration_limit_is_reported() {
     let mut sol = QpSolution::new(&d);
     assert_eq!(b.solve(&qp, &mut sol), QpStatus::MaxIterations);
     assert_eq!(sol.iterations, 2);
+}
+
+#[test]
+fn time_limit_is_reported() {
+    let d = dims(8, 3, 2, InitialNode::Fixed);
+    let (qp, _) = random_qp(&mut rng(13), d, &Shape::default());
+    let s = ClarabelSettings {
+        time_limit: 1e-9,
+        ..ClarabelSettings::default()
+    };
+    let mut b = ClarabelBackend::setup(&d, &s).unwrap();
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(b.solve(&qp, &mut sol), QpStatus::MaxTime);
 }
 
 #[test]

@@ -7,10 +7,12 @@
 //! its global state to the path state of the controller is [`CarState::to_path_state`].
 
 pub mod dynamics;
+pub mod ins;
 pub mod plant;
 pub mod settings;
 pub mod state;
 
+pub use ins::{Ins, InsNoise};
 pub use plant::{Command, Frenet, Plant, Status};
 pub use settings::{PlantError, PlantSettings};
 pub use state::CarState;

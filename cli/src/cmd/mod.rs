@@ -13,6 +13,7 @@
 //! `anyhow::Context` naming what was being done) for a non-zero exit.
 
 pub mod args;
+pub mod bench;
 pub mod model;
 pub mod racing_line;
 pub mod tire_curves;
@@ -32,6 +33,8 @@ pub enum Command {
     Track(track::Args),
     /// Compute the offline minimum-time racing line and write the reference file.
     RacingLine(racing_line::Args),
+    /// Tick latency of a controller over a closed-loop lap (p50/p99/max, by stage).
+    Bench(bench::Args),
 }
 
 impl Command {
@@ -42,6 +45,7 @@ impl Command {
             Self::TireCurves(a) => tire_curves::run(a),
             Self::Track(a) => track::run(a),
             Self::RacingLine(a) => racing_line::run(a),
+            Self::Bench(a) => bench::run_cmd(a),
         }
     }
 }

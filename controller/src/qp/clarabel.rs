@@ -33,7 +33,9 @@
 //! # Equilibration
 //! Clarabel computes its Ruiz equilibration once, in the solver's constructor, and reapplies
 //! it to every update. Here the constructor sees only placeholder values, so equilibration is
-//! off: the assembler's scaled units (`ocp`) are what conditions the problem.
+//! off: the assembler's scaled units (`ocp`) are what conditions the problem. (On random and
+//! near-LP test data, a fresh solver equilibrated on the real values took the same number of
+//! iterations: `examples/qp_clarabel_timing.rs`.)
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -162,6 +164,10 @@ struct Layout {
     r_sum: usize,
     /// First `Δy` bound row.
     r_y: usize,
+    /// First node-row slack column.
+    col_slack: usize,
+    /// First node-row slack bound row.
+    r_slack: usize,
     /// Number of rows.
     m_row: usize,
 }
@@ -170,7 +176,8 @@ impl Layout {
     fn new(dims: &QpDims) -> Self {
         let (n, m, c) = (dims.horizon, dims.particles, dims.chains());
         let stage = c * NX + NU;
-        let risk = if m > 0 { 1 + m } else { 0 };
+        // ξ, y_1..y_M and the sum row's slack σ.
+        let risk = if m > 0 { 2 + m } else { 0 };
         let r_init = c * n * NX;
         let n_eq = r_init
             + match dims.initial {
@@ -182,10 +189,14 @@ impl Layout {
         let r_minus = r_plus + m * n;
         let r_sum = r_minus + m * n;
         let r_y = r_sum + usize::from(m > 0);
+        let r_slack = r_y + m + usize::from(m > 0);
+        let slacks = n * dims.node_rows;
         Self {
             dims: *dims,
             stage,
-            n_var: (n + 1) * stage + risk,
+            col_slack: (n + 1) * stage + risk,
+            r_slack,
+            n_var: (n + 1) * stage + risk + slacks,
             r_init,
             n_eq,
             r_node,
@@ -193,7 +204,7 @@ impl Layout {
             r_minus,
             r_sum,
             r_y,
-            m_row: r_y + m,
+            m_row: r_slack + slacks,
         }
     }
 
@@ -212,6 +223,21 @@ impl Layout {
     /// Column of `Δy_i`, `i = 1..=M`.
     fn col_y(&self, i: usize) -> usize {
         self.col_xi() + i
+    }
+
+    /// Column of the sum row's slack `Δσ`.
+    fn col_sigma(&self) -> usize {
+        self.col_xi() + self.dims.particles + 1
+    }
+
+    /// Column of the slack of node row `idx = dims.node_row(k, j)`.
+    fn col_node_slack(&self, idx: usize) -> usize {
+        self.col_slack + idx
+    }
+
+    /// The slack's bound row `−Δσ ≤ −sigma_lo`, after the `Δy` bounds.
+    fn r_sigma(&self) -> usize {
+        self.r_y + self.dims.particles
     }
 
     fn r_dyn(&self, i: usize, k: usize) -> usize {
@@ -269,6 +295,18 @@ fn for_each_p(l: &Layout, qp: &MpcQp, mut f: impl FnMut(usize, usize, f64)) {
         for i in 1..=d.particles {
             f(l.col_y(i), l.col_y(i), qp.h_y);
         }
+        f(
+            l.col_sigma(),
+            l.col_sigma(),
+            qp.cvar.as_ref().map_or(0.0, |c| c.h_sigma),
+        );
+    }
+    for idx in 0..n * d.node_rows {
+        f(
+            l.col_node_slack(idx),
+            l.col_node_slack(idx),
+            qp.h_node_slack,
+        );
     }
 }
 
@@ -352,6 +390,12 @@ fn for_each_a(l: &Layout, qp: &MpcQp, mut f: impl FnMut(usize, usize, f64)) {
                 f(r, l.col_u(k) + jj, up * v);
                 f(r + 1, l.col_u(k) + jj, down * v);
             }
+            // A soft row's slack widens both sides; a hard row keeps structural zeros.
+            let idx = d.node_row(k, j);
+            let soft = if row.soft_weight > 0.0 { 1.0 } else { 0.0 };
+            f(r, l.col_node_slack(idx), -soft * side(row.hi));
+            f(r + 1, l.col_node_slack(idx), -soft * side(row.lo));
+            f(l.r_slack + idx, l.col_node_slack(idx), -1.0);
         }
     }
     if m > 0 {
@@ -371,6 +415,10 @@ fn for_each_a(l: &Layout, qp: &MpcQp, mut f: impl FnMut(usize, usize, f64)) {
             f(l.r_sum, l.col_y(i), 1.0);
             f(l.r_y + i - 1, l.col_y(i), -1.0);
         }
+        // A hard sum row keeps the slack's entry as a structural zero.
+        let elastic = qp.cvar.as_ref().is_some_and(|c| c.slack_weight > 0.0);
+        f(l.r_sum, l.col_sigma(), if elastic { -1.0 } else { 0.0 });
+        f(l.r_sigma(), l.col_sigma(), -1.0);
     }
 }
 
@@ -387,6 +435,10 @@ fn fill_q(l: &Layout, qp: &MpcQp, q: &mut [f64]) {
     if d.particles > 0 {
         q[l.col_xi()] = qp.g_xi;
         q[l.col_y(1)..l.col_y(1) + d.particles].copy_from_slice(&qp.g_y);
+        q[l.col_sigma()] = qp.cvar.as_ref().map_or(0.0, |c| c.slack_weight);
+    }
+    for (idx, row) in qp.node_rows.iter().enumerate() {
+        q[l.col_node_slack(idx)] = row.soft_weight;
     }
 }
 
@@ -424,9 +476,13 @@ fn fill_b(l: &Layout, qp: &MpcQp, b: &mut [f64]) {
         b[l.r_plus..l.r_plus + mn].copy_from_slice(&cv.b_plus);
         b[l.r_minus..l.r_minus + mn].copy_from_slice(&cv.b_minus);
         b[l.r_sum] = cv.b_sum;
-        for (bi, lo) in b[l.r_y..l.m_row].iter_mut().zip(&cv.y_lo) {
+        for (bi, lo) in b[l.r_y..l.r_sigma()].iter_mut().zip(&cv.y_lo) {
             *bi = -lo;
         }
+        b[l.r_sigma()] = -cv.sigma_lo;
+    }
+    for (idx, row) in qp.node_rows.iter().enumerate() {
+        b[l.r_slack + idx] = -row.slack_lo;
     }
 }
 
@@ -587,6 +643,8 @@ impl ClarabelBackend {
                 let (idx, r) = (d.node_row(k, j), l.r_node_row(k, j));
                 let row = &qp.node_rows[idx];
                 sol.mu_node[idx] = two_sided(r, row.lo, row.hi);
+                sol.d_node_slack[idx] = x[l.col_node_slack(idx)];
+                sol.mu_node_slack[idx] = z[l.r_slack + idx];
             }
         }
         if m > 0 {
@@ -598,10 +656,14 @@ impl ClarabelBackend {
             sol.mu_cvar_minus
                 .copy_from_slice(&z[l.r_minus..l.r_minus + mn]);
             sol.mu_sum = z[l.r_sum];
-            sol.mu_y.copy_from_slice(&z[l.r_y..l.m_row]);
+            sol.mu_y.copy_from_slice(&z[l.r_y..l.r_sigma()]);
+            sol.d_sigma = x[l.col_sigma()];
+            sol.mu_sigma = z[l.r_sigma()];
         } else {
             sol.d_xi = 0.0;
             sol.mu_sum = 0.0;
+            sol.d_sigma = 0.0;
+            sol.mu_sigma = 0.0;
         }
         sol.objective = self.solver.solution.obj_val;
         sol.iterations = self.solver.solution.iterations;

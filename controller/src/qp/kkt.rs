@@ -113,6 +113,12 @@ pub fn objective(qp: &MpcQp, sol: &QpSolution) -> f64 {
         for (y, g) in sol.d_y.iter().zip(&qp.g_y) {
             f += 0.5 * qp.h_y * y * y + g * y;
         }
+        if let Some(cv) = &qp.cvar {
+            f += 0.5 * cv.h_sigma * sol.d_sigma * sol.d_sigma + cv.slack_weight * sol.d_sigma;
+        }
+    }
+    for (row, s) in qp.node_rows.iter().zip(&sol.d_node_slack) {
+        f += 0.5 * qp.h_node_slack * s * s + row.soft_weight * s;
     }
     f
 }
@@ -139,6 +145,11 @@ impl Acc {
     }
 }
 
+/// `v`, or NaN when the row value `r` is NaN (`f64::max` would hide it).
+fn violation(r: f64, v: f64) -> f64 {
+    if r.is_nan() { r } else { v }
+}
+
 fn nan_max(a: f64, b: f64) -> f64 {
     if a.is_nan() || b.is_nan() {
         f64::NAN
@@ -160,7 +171,8 @@ impl Eval {
     /// A two-sided row `lo ≤ r ≤ hi` with multiplier `mu` (`> 0` upper, `< 0` lower).
     fn two_sided(&mut self, r: f64, lo: f64, hi: f64, mu: f64) {
         // `max(0, r − hi, lo − r)`: infinite when a bound sits on the wrong side (lo = +∞).
-        self.primal_inequality.push(0f64.max(r - hi).max(lo - r));
+        self.primal_inequality
+            .push(violation(r, 0f64.max(r - hi).max(lo - r)));
         self.primal_inequality.scale(r);
         let (up, down) = (mu.max(0.0), (-mu).max(0.0));
         if hi.is_finite() {
@@ -185,7 +197,7 @@ impl Eval {
 
     /// A one-sided row `r ≤ b` with multiplier `mu ≥ 0`.
     fn upper(&mut self, r: f64, b: f64, mu: f64) {
-        self.primal_inequality.push(0f64.max(r - b));
+        self.primal_inequality.push(violation(r, 0f64.max(r - b)));
         self.primal_inequality.scale(r);
         self.primal_inequality.scale(b);
         self.dual_sign.push((-mu).max(0.0));
@@ -286,13 +298,14 @@ pub(crate) fn shapes_match(qp: &MpcQp, sol: &QpSolution) -> bool {
         && sol.lambda_dyn.len() == intervals
         && sol.mu_u.len() == n
         && sol.mu_node.len() == rows
+        && sol.d_node_slack.len() == rows
+        && sol.mu_node_slack.len() == rows
         && sol.mu_cvar_plus.len() == m * n
         && sol.mu_cvar_minus.len() == m * n
         && sol.mu_y.len() == m
 }
 
 fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
-    let mut ev = Eval::default();
     if !shapes_match(qp, sol) {
         let inf = Acc {
             abs: f64::INFINITY,
@@ -309,6 +322,7 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
     let d = &qp.dims;
     let (n, m) = (d.horizon, d.particles);
     let periodic = d.initial == InitialNode::Periodic;
+    let mut ev = Eval::default();
 
     // ---- primal: dynamics and node 0 ----
     for i in 0..d.chains() {
@@ -369,9 +383,21 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
             );
         }
         for j in 0..d.node_rows {
-            let row = &qp.node_rows[d.node_row(k, j)];
+            let idx = d.node_row(k, j);
+            let row = &qp.node_rows[idx];
             let r = row.cx.dot(&sol.dx[d.node(0, k)]) + row.cu.dot(u);
-            ev.two_sided(r, row.lo, row.hi, sol.mu_node[d.node_row(k, j)]);
+            // A soft row's slack widens both sides.
+            let s = if row.soft_weight > 0.0 {
+                sol.d_node_slack[idx]
+            } else {
+                0.0
+            };
+            ev.two_sided(r, row.lo - s, row.hi + s, sol.mu_node[idx]);
+            ev.upper(
+                -sol.d_node_slack[idx],
+                -row.slack_lo,
+                sol.mu_node_slack[idx],
+            );
         }
     }
     if let Some(cv) = &qp.cvar {
@@ -387,7 +413,11 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
             }
             ev.upper(-y, -cv.y_lo[i - 1], sol.mu_y[i - 1]);
         }
+        if cv.slack_weight > 0.0 {
+            sum -= sol.d_sigma;
+        }
         ev.upper(sum, cv.b_sum, sol.mu_sum);
+        ev.upper(-sol.d_sigma, -cv.sigma_lo, sol.mu_sigma);
     }
 
     // ---- stationarity: states ----
@@ -523,6 +553,28 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
         }
         ev.stationarity.push(g_xi.g[0]);
         ev.stationarity.scale(g_xi.mag);
+        let mut g_sigma = Grad::<1>::new();
+        g_sigma.add_at(0, cv.h_sigma * sol.d_sigma);
+        g_sigma.add_at(0, cv.slack_weight);
+        if cv.slack_weight > 0.0 {
+            g_sigma.add_at(0, -sol.mu_sum);
+        }
+        g_sigma.add_at(0, -sol.mu_sigma);
+        ev.stationarity.push(g_sigma.g[0]);
+        ev.stationarity.scale(g_sigma.mag);
+    }
+
+    // ---- stationarity: node-row slacks ----
+    for (idx, row) in qp.node_rows.iter().enumerate() {
+        let mut g = Grad::<1>::new();
+        g.add_at(0, qp.h_node_slack * sol.d_node_slack[idx]);
+        g.add_at(0, row.soft_weight);
+        if row.soft_weight > 0.0 {
+            g.add_at(0, -sol.mu_node[idx].abs());
+        }
+        g.add_at(0, -sol.mu_node_slack[idx]);
+        ev.stationarity.push(g.g[0]);
+        ev.stationarity.scale(g.mag);
     }
     ev
 }
@@ -565,8 +617,12 @@ mod tests {
         let base = QpSolution::new(&d);
 
         let mut s = base.clone();
-        s.du[1][0] = 2.0; // above u_hi, and an unbalanced gradient (hu = 0, gu = 0: none)
+        s.du[1][0] = 2.0; // above u_hi (no cost: hu = gu = 0, so stationarity still holds)
         assert_eq!(residuals(&qp, &s).primal_inequality, 1.0);
+
+        let mut s = base.clone();
+        s.du[2][1] = f64::NAN;
+        assert!(residuals(&qp, &s).primal_inequality.is_nan());
 
         let mut s = base.clone();
         s.mu_u[0][1] = -0.5; // lower side of an infinite lower bound

@@ -26,14 +26,19 @@
 //!          or  Δx̄_N − Δx̄_0 = link_x (t row: Δx̄_0[t] = link_x[t]),
 //!              Δū_N − Δū_0 = link_u                                (InitialNode::Periodic)
 //!      u_lo_k ≤ Δū_k ≤ u_hi_k                                      k = 1..=N
-//!      node_lo ≤ cxᵀ Δx̄_k + cuᵀ Δū_k ≤ node_hi   (node_rows per node, k = 1..=N)
+//!      node_lo − Δs_kj ≤ cxᵀ Δx̄_k + cuᵀ Δū_k ≤ node_hi + Δs_kj   (node_rows per node,
+//!        k = 1..=N), with the row's elastic slack `Δs_kj ≥ node_slack_lo` costing
+//!        `soft_weight · Δs` when the row is soft (`soft_weight > 0`); a hard row has none
 //!      CVaR (M ≥ 1), for i = 1..=M, k = 1..=N:
 //!        +Δe^i_k − Δξ − Δy_i ≤ b_plus,   −Δe^i_k − Δξ − Δy_i ≤ b_minus,
-//!        Mα Δξ + Σ_i Δy_i ≤ b_sum,        Δy_i ≥ y_lo_i
+//!        Mα Δξ + Σ_i Δy_i − Δσ ≤ b_sum,   Δy_i ≥ y_lo_i,   Δσ ≥ sigma_lo
+//!      with the elastic slack σ of the sum row costing `slack_weight · Δσ` (exact ℓ1
+//!      penalty); when `slack_weight = 0` the row is hard and σ does not enter it.
 //! ```
 //! Bounds may be infinite (`f64::INFINITY`) for one-sided rows.
 
 pub mod clarabel;
+pub mod condensed_ipm;
 pub mod kkt;
 
 use model::{NU, NX};
@@ -146,13 +151,23 @@ impl DynBlock {
     }
 }
 
-/// A general inequality row on a nominal node: `lo ≤ cxᵀ Δx̄_k + cuᵀ Δū_k ≤ hi`.
+/// A general inequality row on a nominal node: `lo ≤ cxᵀ Δx̄_k + cuᵀ Δū_k ≤ hi`, or, when
+/// `soft_weight > 0`, `lo − Δs ≤ … ≤ hi + Δs` with a slack `Δs ≥ slack_lo` that costs
+/// `soft_weight` per unit (an exact penalty: zero whenever the row can be met).
+///
+/// Precondition of a soft row: the window at the smallest slack is not empty,
+/// `lo − slack_lo ≤ hi + slack_lo`, so at most one side is active and `|μ|` is the
+/// multiplier the slack sees.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NodeRow {
     pub cx: VecX,
     pub cu: VecU,
     pub lo: f64,
     pub hi: f64,
+    /// Cost per unit of the slack; `0` makes the row hard (its slack stays out of it).
+    pub soft_weight: f64,
+    /// Lower bound of the slack step (`−s` at the iterate).
+    pub slack_lo: f64,
 }
 
 /// The CVaR rows' data (present when `M ≥ 1`).
@@ -172,6 +187,13 @@ pub struct CvarData {
     pub b_sum: f64,
     /// Lower bounds `Δy_i ≥ y_lo_i`, `[i − 1]`.
     pub y_lo: Vec<f64>,
+    /// Cost per unit of the sum row's slack `σ ≥ 0` (an exact penalty when larger than the
+    /// row's multiplier); `0` makes the row hard and leaves σ out of it.
+    pub slack_weight: f64,
+    /// Lower bound `Δσ ≥ sigma_lo` (`−σ` at the iterate).
+    pub sigma_lo: f64,
+    /// Proximal weight on `Δσ`: cost `½ h_sigma Δσ²`.
+    pub h_sigma: f64,
 }
 
 /// The structured QP (see the module docs). Allocated once by [`MpcQp::new`]; each SQP
@@ -196,6 +218,8 @@ pub struct MpcQp {
     pub u_hi: Vec<VecU>,
     /// General node rows, `[dims.node_row(k, j)]`.
     pub node_rows: Vec<NodeRow>,
+    /// Proximal weight on the node-row slacks: cost `½ h_node_slack Δs²`.
+    pub h_node_slack: f64,
     /// Periodic link right-hand sides (see [`InitialNode::Periodic`]).
     pub link_x: VecX,
     pub link_u: VecU,
@@ -230,9 +254,12 @@ impl MpcQp {
                     cu: VecU::zeros(),
                     lo: f64::NEG_INFINITY,
                     hi: f64::INFINITY,
+                    soft_weight: 0.0,
+                    slack_lo: 0.0,
                 };
                 n * dims.node_rows
             ],
+            h_node_slack: 0.0,
             link_x: VecX::zeros(),
             link_u: VecU::zeros(),
             h_xi: 0.0,
@@ -246,6 +273,9 @@ impl MpcQp {
                 b_minus: vec![0.0; m * n],
                 b_sum: 0.0,
                 y_lo: vec![0.0; m],
+                slack_weight: 0.0,
+                sigma_lo: 0.0,
+                h_sigma: 0.0,
             }),
         })
     }
@@ -275,14 +305,22 @@ impl MpcQp {
                 .chain(&self.u_hi)
                 .all(|v| no_nan(v.as_slice()))
             && self.node_rows.iter().all(|r| {
-                fin(r.cx.as_slice()) && fin(r.cu.as_slice()) && !r.lo.is_nan() && !r.hi.is_nan()
+                fin(r.cx.as_slice())
+                    && fin(r.cu.as_slice())
+                    && !r.lo.is_nan()
+                    && !r.hi.is_nan()
+                    && fin(&[r.soft_weight, r.slack_lo])
             })
+            && self.h_node_slack.is_finite()
             && fin(self.link_x.as_slice())
             && fin(self.link_u.as_slice())
             && fin(&[self.h_xi, self.g_xi, self.h_y])
             && fin(&self.g_y)
             && self.cvar.as_ref().is_none_or(|c| {
-                fin(&c.b_plus) && fin(&c.b_minus) && fin(&[c.b_sum, c.m_alpha]) && fin(&c.y_lo)
+                fin(&c.b_plus)
+                    && fin(&c.b_minus)
+                    && fin(&[c.b_sum, c.m_alpha, c.slack_weight, c.sigma_lo, c.h_sigma])
+                    && fin(&c.y_lo)
             })
     }
 }
@@ -303,18 +341,26 @@ pub struct QpSolution {
     /// Risk-variable steps.
     pub d_xi: f64,
     pub d_y: Vec<f64>,
+    /// Step of the sum row's slack `σ` (zero when the row is hard).
+    pub d_sigma: f64,
     /// Dynamics multipliers, `[dims.interval(i, k)]`.
     pub lambda_dyn: Vec<VecX>,
     /// Control-bound multipliers, `[k − 1]`.
     pub mu_u: Vec<VecU>,
     /// Node-row multipliers, `[dims.node_row(k, j)]`.
     pub mu_node: Vec<f64>,
+    /// Node-row slack steps, `[dims.node_row(k, j)]` (zero for hard rows).
+    pub d_node_slack: Vec<f64>,
+    /// Multipliers (`≥ 0`) of the slack bounds `−Δs ≤ −slack_lo`, `[dims.node_row(k, j)]`.
+    pub mu_node_slack: Vec<f64>,
     /// CVaR row multipliers (`≥ 0`), `[dims.cvar(i, k)]`, and the sum row's and `y` bounds'.
     pub mu_cvar_plus: Vec<f64>,
     pub mu_cvar_minus: Vec<f64>,
     pub mu_sum: f64,
     /// Multipliers of `Δy_i ≥ y_lo_i` (`≥ 0`; Lagrangian term `μ_y,i (y_lo_i − Δy_i)`), `[i − 1]`.
     pub mu_y: Vec<f64>,
+    /// Multiplier (`≥ 0`) of the slack bound row `−Δσ ≤ −sigma_lo`.
+    pub mu_sigma: f64,
     /// Periodic link multipliers, of the rows `Δx̄_N − Δx̄_0 − link_x` (`t` row:
     /// `Δx̄_0[t] − link_x[t]`) and `Δū_N − Δū_0 − link_u`; zero for [`InitialNode::Fixed`].
     pub lambda_link_x: VecX,
@@ -334,13 +380,17 @@ impl QpSolution {
             du: vec![VecU::zeros(); n + 1],
             d_xi: 0.0,
             d_y: vec![0.0; m],
+            d_sigma: 0.0,
             lambda_dyn: vec![VecX::zeros(); dims.chains() * n],
             mu_u: vec![VecU::zeros(); n],
             mu_node: vec![0.0; n * dims.node_rows],
+            d_node_slack: vec![0.0; n * dims.node_rows],
+            mu_node_slack: vec![0.0; n * dims.node_rows],
             mu_cvar_plus: vec![0.0; m * n],
             mu_cvar_minus: vec![0.0; m * n],
             mu_sum: 0.0,
             mu_y: vec![0.0; m],
+            mu_sigma: 0.0,
             lambda_link_x: VecX::zeros(),
             lambda_link_u: VecU::zeros(),
             objective: 0.0,

@@ -141,9 +141,22 @@ pub fn random_qp(rng: &mut StdRng, dims: QpDims, s: &Shape) -> (MpcQp, QpSolutio
             let cu = vec_u(rng, -1.0, 1.0);
             let v = cx.dot(&p.dx[dims.node(0, k)]) + cu.dot(&p.du[k]);
             let (lo, hi) = bounds(rng, v, s);
-            qp.node_rows[dims.node_row(k, j)] = NodeRow { cx, cu, lo, hi };
+            // Every third row is soft (chosen without drawing from `rng`).
+            let soft = (k + j) % 3 == 0;
+            qp.node_rows[dims.node_row(k, j)] = NodeRow {
+                cx,
+                cu,
+                lo,
+                hi,
+                soft_weight: if soft { 10.0 } else { 0.0 },
+                // The window at the smallest slack, [lo + slack_lo, hi − slack_lo], stays
+                // non-empty, as the contract requires (and the OCP's bounds have).
+                slack_lo: -(0.5 * s.margin).min(0.25 * (hi - lo)),
+            };
         }
     }
+
+    qp.h_node_slack = 0.5;
 
     // CVaR
     if m > 0 {
@@ -161,6 +174,11 @@ pub fn random_qp(rng: &mut StdRng, dims: QpDims, s: &Shape) -> (MpcQp, QpSolutio
             b_minus: vec![0.0; m * n],
             b_sum: 0.0,
             y_lo: vec![0.0; m],
+            // Even horizons have an elastic sum row (chosen without drawing from `rng`, so
+            // the other data of a seed stay as they were).
+            slack_weight: if n % 2 == 0 { 10.0 } else { 0.0 },
+            sigma_lo: -0.5 * s.margin,
+            h_sigma: 0.5,
         };
         let mut sum = cv.m_alpha * p.d_xi;
         for i in 1..=m {

@@ -1,0 +1,374 @@
+//! The actuator's interpolation, torque split, plan-age modes, plan and state filtering, and
+//! fallback commands.
+
+mod common;
+
+use actuator_bridge::{Actuator, ActuatorSettings, PlanReject, Tick, control_at};
+use common::{MS, plan, ramp, state};
+use model::VehicleConfig;
+use shared_types::rt::{Clock, ManualClock, Task};
+use shared_types::{
+    ActuatorCommand, CommandMode, MessageError, RejectReason, StateValidity, control_index,
+};
+
+fn actuator() -> Actuator {
+    Actuator::new(ActuatorSettings::default()).unwrap()
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * (1.0 + b.abs())
+}
+
+#[test]
+fn controls_interpolate_between_nodes_and_hold_beyond_the_ends() {
+    let p = plan(1, 0, 100.0, 3.0, 5, ramp);
+    // At the nodes, exactly.
+    for k in 0..5 {
+        assert_eq!(control_at(&p, 100.0 + 3.0 * k as f64), ramp(k), "node {k}");
+    }
+    // A third of the way from node 1 to node 2.
+    let u = control_at(&p, 104.0);
+    let expect = [
+        0.01 + 0.01 / 3.0,
+        -500.0 + 500.0 / 3.0,
+        -100.0 - 100.0 / 3.0,
+    ];
+    for i in 0..3 {
+        assert!(close(u[i], expect[i]), "{u:?} vs {expect:?}");
+    }
+    // Held before the first node and after the last.
+    assert_eq!(control_at(&p, 50.0), ramp(0));
+    assert_eq!(control_at(&p, 99.999), ramp(0));
+    assert_eq!(control_at(&p, 112.0), ramp(4));
+    assert_eq!(control_at(&p, 1e6), ramp(4));
+    // Two nodes is the smallest plan.
+    let p2 = plan(1, 0, 0.0, 2.0, 2, ramp);
+    assert!(close(control_at(&p2, 1.5)[0], 0.0075));
+}
+
+#[test]
+fn step_interpolates_at_the_dead_reckoned_s() {
+    let mut act = actuator();
+    let t = 10_000 * MS;
+    act.set_plan(&plan(1, t, 100.0, 3.0, 33, ramp), t).unwrap();
+    let st = state(1, t, 100.5, 20.0, 0.3, 0.1);
+    let mut out = ActuatorCommand::default();
+    act.step(t + 5 * MS, Some(&st), &mut out);
+    let s = 100.5 + 20.0 * 0.1f64.cos() * 0.005;
+    assert!(close(out.s_m, s), "{} vs {s}", out.s_m);
+    let u = control_at(act.plan().unwrap(), s);
+    assert_eq!(out.mode(), Ok(CommandMode::Tracking));
+    assert_eq!(out.delta_rad, u[control_index::DELTA_RAD]);
+    assert_eq!(out.tau_comb_r_nm, u[control_index::TAU_COMB_R_NM]);
+    assert_eq!(out.tau_brake_f_nm, u[control_index::TAU_BRAKE_F_NM]);
+    assert_eq!((out.plan_seq, out.plan_age_ns), (1, 5 * MS));
+    assert_eq!(out.validate(), Ok(()));
+    // Without a new state the same state is extrapolated further...
+    act.step(t + 9 * MS, None, &mut out);
+    assert!(close(out.s_m, 100.5 + 20.0 * 0.1f64.cos() * 0.009));
+    // ... but no further than 100 ms.
+    act.step(t + 140 * MS, None, &mut out);
+    assert!(close(out.s_m, 100.5 + 20.0 * 0.1f64.cos() * 0.1));
+    // An older state changes nothing, a newer one replaces it.
+    act.step(
+        t + 141 * MS,
+        Some(&state(0, t - MS, 50.0, 20.0, 0.0, 0.0)),
+        &mut out,
+    );
+    assert!(close(out.s_m, 100.5 + 20.0 * 0.1f64.cos() * 0.1));
+    act.step(
+        t + 141 * MS,
+        Some(&state(2, t + 141 * MS, 103.0, 20.0, 0.0, 0.0)),
+        &mut out,
+    );
+    assert_eq!(out.s_m, 103.0);
+    assert_eq!(out.delta_rad, ramp(1)[0]);
+    assert_eq!(out.header.seq, 5);
+}
+
+#[test]
+fn invalid_states_are_not_used() {
+    let mut act = actuator();
+    act.set_plan(&plan(1, 0, 0.0, 3.0, 33, ramp), 0).unwrap();
+    let mut out = ActuatorCommand::default();
+    act.step(MS, Some(&state(1, 0, 10.0, 0.0, 0.0, 0.0)), &mut out);
+    assert_eq!(out.s_m, 10.0);
+    let mut bad = state(2, MS, 50.0, 0.0, 0.0, 0.0);
+    bad.e_m = f64::NAN;
+    act.step(2 * MS, Some(&bad), &mut out);
+    let mut rejected = state(3, 2 * MS, 60.0, 0.0, 0.0, 0.0);
+    rejected.validity = StateValidity::Rejected(RejectReason::Jump).as_u8();
+    act.step(3 * MS, Some(&rejected), &mut out);
+    assert_eq!(out.s_m, 10.0);
+    assert_eq!(act.stats().states_rejected, 2);
+}
+
+#[test]
+fn rear_torque_split_sums_back_and_respects_signs_and_limits() {
+    let lim = VehicleConfig::builtin().limits;
+    for tau in [
+        -6000.0, -4000.0, -2500.0, -1.0, -0.0, 0.0, 1e-9, 1500.0, 3500.0, 5000.0,
+    ] {
+        let mut act = actuator();
+        let p = plan(1, 0, 0.0, 3.0, 3, |_| [0.0, tau, 0.0]);
+        act.set_plan(&p, 0).unwrap();
+        let mut out = ActuatorCommand::default();
+        act.step(MS, None, &mut out);
+        assert_eq!(out.validate(), Ok(()), "tau {tau}");
+        let clamped = tau.clamp(lim.tau_comb_r.min, lim.tau_comb_r.max);
+        assert_eq!(out.tau_comb_r_nm, clamped);
+        assert_eq!(out.tau_engine_nm + out.tau_brake_r_nm, clamped);
+        assert!(out.tau_engine_nm >= 0.0 && out.tau_brake_r_nm <= 0.0);
+        assert!(out.tau_engine_nm == 0.0 || out.tau_brake_r_nm == 0.0);
+    }
+    // Steering and front brake are clamped too.
+    let mut act = actuator();
+    act.set_plan(&plan(1, 0, 0.0, 3.0, 3, |_| [0.9, 0.0, -9000.0]), 0)
+        .unwrap();
+    let mut out = ActuatorCommand::default();
+    act.step(MS, None, &mut out);
+    assert_eq!((out.delta_rad, out.tau_brake_f_nm), (0.5, -3000.0));
+}
+
+#[test]
+fn modes_change_at_the_thresholds_exactly_and_recover_on_a_new_plan() {
+    let clock = ManualClock::new(1_000 * MS);
+    let t0 = clock.now_ns();
+    let mut act = actuator();
+    let mut out = ActuatorCommand::default();
+    let mut mode_at = |act: &mut Actuator, now: u64| {
+        clock.set_ns(now);
+        act.step(clock.now_ns(), None, &mut out);
+        assert_eq!(out.validate(), Ok(()));
+        out.mode().unwrap()
+    };
+    assert_eq!(mode_at(&mut act, t0), CommandMode::NoPlan);
+    act.set_plan(&plan(1, t0, 0.0, 3.0, 33, ramp), t0).unwrap();
+    assert_eq!(mode_at(&mut act, t0), CommandMode::Tracking);
+    assert_eq!(mode_at(&mut act, t0 + 150 * MS), CommandMode::Tracking);
+    assert_eq!(mode_at(&mut act, t0 + 150 * MS + 1), CommandMode::Stale);
+    assert_eq!(mode_at(&mut act, t0 + 400 * MS), CommandMode::Stale);
+    assert_eq!(act.time_in_fallback_ns(t0 + 400 * MS), 0);
+    assert_eq!(mode_at(&mut act, t0 + 400 * MS + 1), CommandMode::Fallback);
+    assert_eq!(mode_at(&mut act, t0 + 450 * MS), CommandMode::Fallback);
+    assert_eq!(act.time_in_fallback_ns(t0 + 450 * MS), 50 * MS - 1);
+    // A fresh plan (computed from a state 2 ms old) tracks at once.
+    let now = t0 + 500 * MS;
+    act.set_plan(&plan(2, now - 2 * MS, 0.0, 3.0, 33, ramp), now)
+        .unwrap();
+    assert_eq!(mode_at(&mut act, now), CommandMode::Tracking);
+    assert_eq!(act.time_in_fallback_ns(now), 100 * MS - 1);
+    assert_eq!(act.time_in_fallback_ns(now + 10 * MS), 100 * MS - 1);
+    assert_eq!(act.stats().fallback_episodes, 1);
+    // A plan that was held by the controller keeps its age: a newer seq with the old
+    // `ins_stamp_ns` is taken, but it stays in the mode its age says.
+    let held = plan(3, now - 2 * MS, 0.0, 3.0, 33, ramp);
+    act.set_plan(&held, now + 300 * MS).unwrap();
+    assert_eq!(mode_at(&mut act, now + 300 * MS), CommandMode::Stale);
+    let s = act.stats();
+    assert_eq!(s.ticks, 9);
+    assert_eq!(s.mode_ticks, [3, 3, 2, 1]);
+}
+
+#[test]
+fn invalid_and_old_plans_are_ignored_and_the_old_plan_kept() {
+    let mut act = actuator();
+    let t = 1_000 * MS;
+    let good = plan(5, t, 0.0, 3.0, 33, ramp);
+    act.set_plan(&good, t).unwrap();
+    let mut before = ActuatorCommand::default();
+    act.step(t + MS, None, &mut before);
+
+    let mut nan = plan(6, t + MS, 0.0, 3.0, 33, ramp);
+    nan.controls[7][0] = f64::NAN;
+    let mut nan_state = plan(6, t + MS, 0.0, 3.0, 33, ramp);
+    nan_state.states[32][1] = f64::INFINITY;
+    let mut too_few = plan(6, t + MS, 0.0, 3.0, 33, ramp);
+    too_few.n_nodes = 1;
+    let mut too_many = plan(6, t + MS, 0.0, 3.0, 33, ramp);
+    too_many.n_nodes = 66;
+    let mut no_spacing = plan(6, t + MS, 0.0, 3.0, 33, ramp);
+    no_spacing.ds_m = 0.0;
+    let mut pushing_brake = plan(6, t + MS, 0.0, 3.0, 33, ramp);
+    pushing_brake.controls[0][2] = 10.0;
+    let mut bad_status = plan(6, t + MS, 0.0, 3.0, 33, ramp);
+    bad_status.status = 200;
+    let cases = [
+        (
+            nan,
+            PlanReject::Invalid(MessageError::NonFinite { field: "controls" }),
+        ),
+        (
+            nan_state,
+            PlanReject::Invalid(MessageError::NonFinite { field: "states" }),
+        ),
+        (
+            too_few,
+            PlanReject::Invalid(MessageError::OutOfRange { field: "n_nodes" }),
+        ),
+        (
+            too_many,
+            PlanReject::Invalid(MessageError::OutOfRange { field: "n_nodes" }),
+        ),
+        (
+            no_spacing,
+            PlanReject::Invalid(MessageError::OutOfRange { field: "ds_m" }),
+        ),
+        (
+            pushing_brake,
+            PlanReject::Invalid(MessageError::OutOfRange { field: "controls" }),
+        ),
+        (
+            bad_status,
+            PlanReject::Invalid(MessageError::InvalidDiscriminant {
+                field: "status",
+                value: 200,
+            }),
+        ),
+        (good, PlanReject::NotNewer),
+        (plan(4, t, 0.0, 3.0, 33, ramp), PlanReject::NotNewer),
+        (plan(9, t - MS, 0.0, 3.0, 33, ramp), PlanReject::NotNewer),
+        (
+            plan(9, t + 2 * MS, 0.0, 3.0, 33, ramp),
+            PlanReject::FromFuture,
+        ),
+    ];
+    for (p, why) in &cases {
+        assert_eq!(act.set_plan(p, t + MS), Err(*why));
+        assert_eq!(act.plan(), Some(&good), "{why:?}");
+        let mut out = ActuatorCommand::default();
+        act.step(t + MS, None, &mut out);
+        assert_eq!(
+            (out.delta_rad, out.tau_comb_r_nm, out.plan_seq, out.mode),
+            (before.delta_rad, before.tau_comb_r_nm, 5, before.mode),
+            "{why:?}"
+        );
+    }
+    assert_eq!(act.stats().plans_rejected, cases.len() as u64);
+    assert_eq!(act.stats().plans_accepted, 1);
+    // The same seq with a newer state stamp is newer (a restarted controller).
+    act.set_plan(&plan(1, t + MS, 0.0, 3.0, 33, ramp), t + MS)
+        .unwrap();
+}
+
+#[test]
+fn fallback_brakes_at_the_stated_deceleration_with_the_engine_off() {
+    let settings = ActuatorSettings::default();
+    let veh = settings.vehicle;
+    let mut act = Actuator::new(settings).unwrap();
+    // A plan at full throttle, steering 0.05 rad.
+    let t = 1_000 * MS;
+    act.set_plan(&plan(1, t, 0.0, 3.0, 33, |_| [0.05, 3500.0, 0.0]), t)
+        .unwrap();
+    let st = state(1, t + 450 * MS, 30.0, 25.0, 1.5, 0.02);
+    let mut out = ActuatorCommand::default();
+    act.step(t + 450 * MS, Some(&st), &mut out);
+    assert_eq!(out.mode(), Ok(CommandMode::Fallback));
+    assert_eq!(out.validate(), Ok(()));
+    assert_eq!(out.tau_engine_nm, 0.0);
+    let force = -(out.tau_comb_r_nm + out.tau_brake_f_nm) / veh.r_w;
+    assert!(close(force / veh.m, 4.0), "{} m/s²", force / veh.m);
+    // Split by static axle load: front/rear = b/a.
+    assert!(close(
+        out.tau_brake_f_nm / out.tau_brake_r_nm,
+        veh.b / veh.a
+    ));
+    assert_eq!(out.tau_brake_r_nm, out.tau_comb_r_nm);
+    // The last plan's steering with the lateral hold: 0.05 − (0.01·1.5 + 0.2·0.02).
+    assert!(close(out.delta_rad, 0.05 - 0.019), "{}", out.delta_rad);
+    // A large error is corrected by at most 0.1 rad.
+    act.step(
+        t + 451 * MS,
+        Some(&state(2, t + 451 * MS, 30.0, 25.0, -30.0, -1.0)),
+        &mut out,
+    );
+    assert!(close(out.delta_rad, 0.15), "{}", out.delta_rad);
+}
+
+#[test]
+fn before_any_plan_no_torque_and_straight_steering_with_the_hold() {
+    let mut act = actuator();
+    let mut out = ActuatorCommand::default();
+    act.step(MS, None, &mut out);
+    assert_eq!(out.mode(), Ok(CommandMode::NoPlan));
+    assert_eq!(out.validate(), Ok(()));
+    assert_eq!(
+        (out.delta_rad, out.tau_comb_r_nm, out.tau_brake_f_nm),
+        (0.0, 0.0, 0.0)
+    );
+    assert_eq!((out.plan_seq, out.plan_age_ns), (0, u64::MAX));
+    act.step(2 * MS, Some(&state(1, MS, 5.0, 20.0, -2.0, 0.05)), &mut out);
+    // −(0.01·(−2) + 0.2·0.05) = +0.01 rad.
+    assert!(close(out.delta_rad, 0.01), "{}", out.delta_rad);
+    assert_eq!(out.tau_engine_nm, 0.0);
+    assert_eq!(act.time_in_fallback_ns(2 * MS), 0, "NoPlan is not fallback");
+    // Braking before the first plan, if configured.
+    let mut braking = Actuator::new(ActuatorSettings {
+        no_plan_decel_mps2: 4.0,
+        ..ActuatorSettings::default()
+    })
+    .unwrap();
+    braking.step(MS, None, &mut out);
+    let veh = braking.settings().vehicle;
+    let decel = -(out.tau_comb_r_nm + out.tau_brake_f_nm) / veh.r_w / veh.m;
+    assert!(close(decel, 4.0));
+}
+
+#[test]
+fn runs_as_a_task() {
+    let mut act = actuator();
+    act.set_plan(&plan(1, 0, 0.0, 3.0, 33, ramp), 0).unwrap();
+    let mut out = ActuatorCommand::default();
+    let tick = Tick {
+        now_ns: MS,
+        state: Some(state(1, 0, 6.0, 0.0, 0.0, 0.0)),
+    };
+    assert_eq!(Task::step(&mut act, &tick, &mut out), Ok(()));
+    assert_eq!(out.delta_rad, ramp(2)[0]);
+}
+
+#[test]
+fn bad_settings_are_refused() {
+    assert_eq!(ActuatorSettings::default().validate(), Ok(()));
+    let d = ActuatorSettings::default();
+    let cases = [
+        (
+            ActuatorSettings {
+                expire_after_ns: d.stale_after_ns,
+                ..d
+            },
+            "expire_after_ns",
+        ),
+        (
+            ActuatorSettings {
+                stale_after_ns: 0,
+                ..d
+            },
+            "stale_after_ns",
+        ),
+        (
+            ActuatorSettings {
+                fallback_decel_mps2: f64::NAN,
+                ..d
+            },
+            "fallback_decel_mps2",
+        ),
+        (
+            ActuatorSettings {
+                fallback_decel_mps2: 20.0,
+                ..d
+            },
+            "fallback_decel_mps2",
+        ),
+        (
+            ActuatorSettings {
+                hold_gain_dphi: -0.1,
+                ..d
+            },
+            "hold_gain_dphi",
+        ),
+    ];
+    for (s, field) in cases {
+        assert_eq!(Actuator::new(s).unwrap_err().field, field);
+    }
+}

@@ -1,0 +1,115 @@
+//! `Actuator::step` and `Actuator::set_plan` do not allocate: a counting global allocator
+//! (per thread, so parallel tests do not disturb it) watches 6000 ticks at 1 kHz through every
+//! mode, with states at 250 Hz, plans at 20 Hz (some invalid) and a planner outage.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use actuator_bridge::{Actuator, ActuatorSettings};
+use common::{MS, plan, ramp, state};
+use shared_types::{ActuatorCommand, CommandMode, Plan, VehicleState};
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn bump() {
+    // `try_with`: the thread-local may already be gone while a thread shuts down.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+// SAFETY: every method forwards to `System` unchanged; counting has no effect on memory.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        bump();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+#[test]
+fn step_and_set_plan_do_not_allocate() {
+    let mut act = Actuator::new(ActuatorSettings::default()).unwrap();
+    let n = 6000u64;
+    let v = 25.0;
+    // Inputs prepared before counting. Plans every 50 ms, except during an outage from 2 s to
+    // 3 s (→ Stale, then Fallback); every fifth plan is invalid.
+    let plans: Vec<(u64, Plan)> = (0..n / 50)
+        .filter(|j| !(40..60).contains(j))
+        .map(|j| {
+            let t = j * 50 * MS;
+            let mut p = plan(j + 1, t, v * t as f64 * 1e-9, 3.0, 33, ramp);
+            if j % 5 == 4 {
+                p.controls[3][1] = f64::NAN;
+            }
+            (t + 10 * MS, p)
+        })
+        .collect();
+    let states: Vec<VehicleState> = (0..n / 4)
+        .map(|j| {
+            let t = j * 4 * MS;
+            state(j + 1, t, v * t as f64 * 1e-9, v, 0.5, 0.01)
+        })
+        .collect();
+    let mut out = ActuatorCommand::default();
+    // Warm-up: one tick with no plan.
+    act.step(0, None, &mut out);
+
+    let before = allocations();
+    let mut next_plan = 0;
+    let mut modes = [0u64; 4];
+    for k in 1..n {
+        let now = k * MS;
+        while next_plan < plans.len() && plans[next_plan].0 <= now {
+            let _ = act.set_plan(&plans[next_plan].1, now);
+            next_plan += 1;
+        }
+        let st = (k % 4 == 0).then(|| &states[(k / 4) as usize]);
+        act.step(now, st, &mut out);
+        modes[out.mode as usize] += 1;
+        std::hint::black_box(&out);
+    }
+    let after = allocations();
+
+    assert_eq!(after - before, 0, "allocations in step / set_plan");
+    for m in [
+        CommandMode::Tracking,
+        CommandMode::Stale,
+        CommandMode::Fallback,
+        CommandMode::NoPlan,
+    ] {
+        assert!(modes[m.as_u8() as usize] > 0, "never in {m:?}: {modes:?}");
+    }
+    assert!(act.stats().plans_rejected > 0 && act.time_in_fallback_ns(n * MS) > 0);
+    // The counter does count.
+    let boxed = std::hint::black_box(Box::new(after));
+    assert!(allocations() > after && *boxed == after);
+}

@@ -1,0 +1,164 @@
+//! The controllers of the experiments (paper §VI) and how to build them.
+
+use std::str::FromStr;
+
+use controller::lqr::{self, LqrSettings};
+use controller::ocp::{Ocp, Scaling};
+use controller::planner::Planner;
+use controller::qp::SetupError;
+use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
+use controller::reference::Reference;
+use controller::risk::RiskAverse;
+use controller::rti::Rti;
+use controller::settings::{MpcSettings, SettingsError};
+use controller::sqp::SqpSettings;
+use model::{TireParams, TireSets, VehicleConfig};
+
+/// The controllers compared in the paper.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// The nominal MPC, planning with `θ̄`.
+    Nominal,
+    /// The nominal MPC planning with the low-friction `θ¹` of Table I (top: μ = 0.7).
+    NominalLowMu,
+    /// The risk-averse MPC over the MPC samples of Table I (bottom).
+    RiskAverse,
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 3] = [Self::Nominal, Self::NominalLowMu, Self::RiskAverse];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Nominal => "nominal",
+            Self::NominalLowMu => "nominal-low-mu",
+            Self::RiskAverse => "risk-averse",
+        }
+    }
+
+    /// The paper's rates: nominal about 100 Hz, risk-averse 20 Hz.
+    pub fn default_rate_hz(self) -> f64 {
+        match self {
+            Self::Nominal | Self::NominalLowMu => 100.0,
+            Self::RiskAverse => 20.0,
+        }
+    }
+}
+
+/// An unknown controller name.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown controller `{0}`: expected one of nominal, nominal-low-mu, risk-averse")]
+pub struct UnknownController(pub String);
+
+impl FromStr for ControllerKind {
+    type Err = UnknownController;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| UnknownController(s.to_owned()))
+    }
+}
+
+impl std::fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Everything that defines a controller of an experiment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerSpec {
+    pub kind: ControllerKind,
+    pub mpc: MpcSettings,
+    /// Risk-averse: how many of the MPC samples to use (`None`: all of them).
+    pub samples: Option<usize>,
+    pub lqr: LqrSettings,
+    pub sqp: SqpSettings,
+}
+
+impl ControllerSpec {
+    /// The paper's controller `kind` with the default settings.
+    pub fn new(kind: ControllerKind) -> Self {
+        Self {
+            kind,
+            mpc: MpcSettings::default(),
+            samples: None,
+            lqr: LqrSettings::default(),
+            sqp: SqpSettings::default(),
+        }
+    }
+
+    /// The planning model: `θ⁰` then the particles' `θ^i`.
+    pub fn thetas(&self, tires: &TireSets) -> Result<Vec<TireParams>, BuildError> {
+        Ok(match self.kind {
+            ControllerKind::Nominal => vec![tires.nominal],
+            ControllerKind::NominalLowMu => {
+                vec![*tires.analysis.first().ok_or(BuildError::NoSamples)?]
+            }
+            ControllerKind::RiskAverse => {
+                let m = self.samples.unwrap_or(tires.mpc.len());
+                if m == 0 || m > tires.mpc.len() {
+                    return Err(BuildError::SampleCount {
+                        asked: m,
+                        available: tires.mpc.len(),
+                    });
+                }
+                std::iter::once(tires.nominal)
+                    .chain(tires.mpc[..m].iter().copied())
+                    .collect()
+            }
+        })
+    }
+}
+
+/// Why a controller could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error("the tire sets hold no samples")]
+    NoSamples,
+    #[error("asked for {asked} risk-averse samples; the tire sets hold {available}")]
+    SampleCount { asked: usize, available: usize },
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
+    #[error("controller setup: {0}")]
+    Setup(#[from] SetupError),
+    #[error("LQR gains: {0}")]
+    Lqr(#[from] lqr::LqrError),
+    #[error("LQR settings: {0}")]
+    LqrSettings(#[from] lqr::LqrSettingsError),
+    #[error("risk-averse setup: {0}")]
+    Risk(#[from] controller::risk::RiskSetupError),
+}
+
+/// Build the planner of `spec` on `reference`.
+pub fn build(
+    spec: &ControllerSpec,
+    vehicle: &VehicleConfig,
+    tires: &TireSets,
+    reference: &Reference,
+) -> Result<Box<dyn Planner>, BuildError> {
+    spec.mpc.validate()?;
+    let thetas = spec.thetas(tires)?;
+    let ocp = Ocp::new(
+        vehicle.chassis,
+        vehicle.limits,
+        thetas.clone(),
+        spec.mpc.ocp(),
+        Scaling::default(),
+    )?;
+    let rti: Rti<ClarabelBackend> = Rti::new(
+        ocp,
+        reference.clone(),
+        &ClarabelSettings::default(),
+        spec.sqp,
+    )?;
+    if thetas.len() == 1 {
+        return Ok(Box::new(rti));
+    }
+    spec.lqr.validate()?;
+    let schedules = lqr::gain_schedules(&vehicle.chassis, reference, &thetas[1..], &spec.lqr)?;
+    Ok(Box::new(RiskAverse::new(rti, schedules)?))
+}

@@ -1,0 +1,509 @@
+//! The lock-step closed loop: plant at 1 kHz → INS → estimator → controller tick at its rate,
+//! its plan taking effect after a compute delay → actuator interpolation at 1 kHz → plant.
+//!
+//! Everything runs on one simulated clock, so a run is deterministic for a given
+//! configuration and seed (with a fixed compute delay). The estimator and the actuator are
+//! the same library code the `estimator_bridge` and `actuator_bridge` processes run.
+
+use actuator_bridge::{Actuator, ActuatorSettings};
+use controller::planner::Planner;
+use controller::qp::QpStatus;
+use controller::reference::Reference;
+use controller::wire;
+use estimator_bridge::{Estimator, EstimatorSettings};
+use model::scenario::Scenario;
+use model::track::{Path, Track};
+use model::vehicle::ix;
+use model::{TireParams, VehicleConfig};
+use plant::{CarState, Command, Ins, InsNoise, Plant, PlantSettings, Status};
+use serde::Serialize;
+use shared_types::{ActuatorCommand, CommandMode, VehicleState};
+
+/// When a tick's plan reaches the actuator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ComputeDelay {
+    /// A fixed delay [ns] (deterministic runs).
+    Fixed(u64),
+    /// The tick's measured wall time, rounded up to the plant step.
+    Measured,
+}
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    /// The plant's friction map.
+    pub scenario: Scenario,
+    /// Laps to complete (crossings of the centerline's `s = 0`, from a flying start there).
+    pub laps: u32,
+    /// Controller period [ns] (10 ms: 100 Hz).
+    pub controller_period_ns: u64,
+    pub compute_delay: ComputeDelay,
+    /// INS period [ns] (4 ms: 250 Hz).
+    pub ins_period_ns: u64,
+    pub ins_noise: InsNoise,
+    /// Seed of the INS noise.
+    pub seed: u64,
+    /// Initial speed relative to the racing line's [m/s].
+    pub initial_speed_offset_mps: f64,
+    /// A run that has not finished by then ends as timed out [s].
+    pub max_time_s: f64,
+    /// Trace sample period [ms] (0: no trace).
+    pub trace_every_ms: u32,
+    /// SQP iterations that converge the first plan before the clock starts.
+    pub prime_iterations: usize,
+}
+
+impl RunSpec {
+    /// A run of `laps` laps on `scenario` at the controller rate `rate_hz`, with the paper's
+    /// INS rate and a fixed 5 ms compute delay.
+    pub fn new(scenario: Scenario, laps: u32, rate_hz: f64) -> Self {
+        Self {
+            scenario,
+            laps,
+            controller_period_ns: (1e9 / rate_hz).round() as u64,
+            compute_delay: ComputeDelay::Fixed(5_000_000),
+            ins_period_ns: 4_000_000,
+            ins_noise: InsNoise::default(),
+            seed: 0,
+            initial_speed_offset_mps: 0.0,
+            max_time_s: 120.0,
+            trace_every_ms: 10,
+            prime_iterations: 100,
+        }
+    }
+}
+
+/// How a run ended, and where (centerline `s` [m], time [s]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "outcome", rename_all = "snake_case")]
+pub enum Outcome {
+    Completed,
+    SpunOut { s_m: f64, t_s: f64 },
+    OffTrack { s_m: f64, t_s: f64 },
+    Stalled { s_m: f64, t_s: f64 },
+    TimedOut { s_m: f64, t_s: f64 },
+}
+
+impl Outcome {
+    /// A short name for tables.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::SpunOut { .. } => "spun out",
+            Outcome::OffTrack { .. } => "off track",
+            Outcome::Stalled { .. } => "stalled",
+            Outcome::TimedOut { .. } => "timed out",
+        }
+    }
+
+    /// Where it ended (centerline `s` [m]), if it did not complete.
+    pub fn where_s(&self) -> Option<f64> {
+        match *self {
+            Outcome::Completed => None,
+            Outcome::SpunOut { s_m, .. }
+            | Outcome::OffTrack { s_m, .. }
+            | Outcome::Stalled { s_m, .. }
+            | Outcome::TimedOut { s_m, .. } => Some(s_m),
+        }
+    }
+}
+
+/// One recorded instant of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct TraceSample {
+    pub t_s: f64,
+    /// Centerline arc length, unwrapped [m].
+    pub s_m: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Lateral offset from the centerline [m].
+    pub n_m: f64,
+    pub v_mps: f64,
+    pub beta_rad: f64,
+    pub r_radps: f64,
+    pub delta_rad: f64,
+    pub tau_comb_r_nm: f64,
+    pub tau_brake_f_nm: f64,
+}
+
+/// Percentiles of one stage's time over the ticks of a run [ms].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Percentiles {
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+}
+
+impl Percentiles {
+    /// From nanosecond samples (sorted in place).
+    pub fn of(samples: &mut [u64]) -> Self {
+        samples.sort_unstable();
+        Self {
+            p50_ms: percentile_ms(samples, 0.5),
+            p99_ms: percentile_ms(samples, 0.99),
+            max_ms: samples.last().map_or(0.0, |v| *v as f64 * 1e-6),
+        }
+    }
+}
+
+/// Where a tick's time goes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageStats {
+    pub linearize: Percentiles,
+    pub qp_solve: Percentiles,
+    pub line_search: Percentiles,
+    /// QP iterations per tick: mean and largest.
+    pub qp_iterations_mean: f64,
+    pub qp_iterations_max: u32,
+}
+
+/// Tick statistics of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct TickStats {
+    pub ticks: u64,
+    /// Ticks that produced a fresh plan.
+    pub fresh: u64,
+    /// Ticks whose QP failed, by status: primal infeasible, iteration/time limit, other.
+    pub qp_infeasible: u64,
+    pub qp_limit: u64,
+    pub qp_other: u64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+    pub stages: StageStats,
+}
+
+/// What a run measured.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunResult {
+    pub outcome: Outcome,
+    /// Time of each completed lap [s].
+    pub lap_times_s: Vec<f64>,
+    pub top_speed_mps: f64,
+    /// Smallest distance of the CG to the track edge [m] (negative: off track).
+    pub min_margin_m: f64,
+    pub max_abs_beta_rad: f64,
+    /// Simulated time [s].
+    pub time_s: f64,
+    pub ticks: TickStats,
+    /// Time the actuator spent in each mode other than tracking [s].
+    pub stale_s: f64,
+    pub fallback_s: f64,
+    #[serde(skip)]
+    pub trace: Vec<TraceSample>,
+}
+
+/// Why a run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("plant: {0}")]
+    Plant(#[from] plant::PlantError),
+    #[error("estimator settings: {0}")]
+    Estimator(estimator_bridge::SettingsError),
+    #[error("actuator settings: {0}")]
+    Actuator(actuator_bridge::SettingsError),
+    #[error("run settings: {0}")]
+    Spec(&'static str),
+}
+
+/// The fixed parts of every run: vehicle, θ̄, track and the reference path.
+#[derive(Clone, Debug)]
+pub struct World {
+    pub vehicle: VehicleConfig,
+    /// The plant's tire parameters off the patches.
+    pub nominal: TireParams,
+    pub track: Track,
+    /// The racing line the controller's `(s, e, Δφ)` refer to.
+    pub path: Path,
+    /// The reference along it (for the initial state).
+    pub reference: Reference,
+}
+
+impl World {
+    /// The shipped vehicle, θ̄, the oval and the shipped racing line.
+    pub fn new(
+        vehicle: VehicleConfig,
+        nominal: TireParams,
+        reference: Reference,
+        path: Path,
+    ) -> Self {
+        Self {
+            vehicle,
+            nominal,
+            track: Track::oval(),
+            path,
+            reference,
+        }
+    }
+
+    /// The car on the racing line at its start, at the line's speed plus `dv` [m/s].
+    pub fn initial_state(&self, dv: f64) -> CarState {
+        let mut x = self.reference.at(0.0).x;
+        let v = x[ix::V];
+        x[ix::V] = v + dv;
+        x[ix::OMEGA_R] *= (v + dv) / v;
+        x[ix::T] = 0.0;
+        CarState::from_path_state(&self.path, &x)
+    }
+}
+
+fn percentile_ms(sorted: &[u64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i] as f64 * 1e-6
+}
+
+/// Run one closed loop with `planner` until the laps are done or the car is lost.
+pub fn run(
+    world: &World,
+    spec: &RunSpec,
+    planner: &mut dyn Planner,
+) -> Result<RunResult, RunError> {
+    const STEP_NS: u64 = 1_000_000;
+    if spec.controller_period_ns == 0
+        || spec.controller_period_ns % STEP_NS != 0
+        || spec.ins_period_ns == 0
+        || spec.ins_period_ns % STEP_NS != 0
+    {
+        return Err(RunError::Spec(
+            "controller and INS periods must be whole milliseconds",
+        ));
+    }
+    if !(spec.max_time_s.is_finite() && spec.max_time_s > 0.0) || spec.laps == 0 {
+        return Err(RunError::Spec(
+            "need at least one lap and a positive time limit",
+        ));
+    }
+    if !spec.ins_noise.is_valid() || !spec.initial_speed_offset_mps.is_finite() {
+        return Err(RunError::Spec(
+            "INS noise and the speed offset must be finite (noise ≥ 0)",
+        ));
+    }
+    let settings = PlantSettings::default();
+    let mut plant = Plant::new(
+        &world.vehicle,
+        world.nominal,
+        world.track.clone(),
+        spec.scenario.clone(),
+        settings,
+        world.initial_state(spec.initial_speed_offset_mps),
+    )?;
+    let mut ins = Ins::new(spec.ins_noise, spec.seed);
+    let mut estimator = Estimator::new(
+        world.path.clone(),
+        EstimatorSettings::for_vehicle(&world.vehicle.chassis),
+    )
+    .map_err(RunError::Estimator)?;
+    let mut actuator =
+        Actuator::new(ActuatorSettings::for_vehicle(&world.vehicle)).map_err(RunError::Actuator)?;
+    let start = world.initial_state(spec.initial_speed_offset_mps);
+    let mut start_state = VehicleState::default();
+    estimator
+        .step(
+            &Ins::new(InsNoise::default(), 0).sample(&start, 0),
+            &mut start_state,
+        )
+        .map_err(|_| RunError::Spec("the initial state is not a valid estimate"))?;
+    estimator.reset();
+    planner.prime(&start_state.to_array(), spec.prime_iterations);
+
+    let mut state = VehicleState::default();
+    let mut have_state = false;
+    let mut state_seq = 0;
+    let mut plan_msg = blank_plan();
+    let mut pending: Option<(u64, shared_types::Plan)> = None;
+    let mut plan_seq = 0;
+    let mut cmd = ActuatorCommand::default();
+    let mut tick_ns: Vec<u64> = Vec::with_capacity(16_384);
+    let (mut lin_ns, mut qp_ns, mut ls_ns, mut qp_iters) = (
+        Vec::with_capacity(16_384),
+        Vec::with_capacity(16_384),
+        Vec::with_capacity(16_384),
+        Vec::with_capacity(16_384),
+    );
+    let mut fresh = 0;
+    let (mut qp_infeasible, mut qp_limit, mut qp_other) = (0, 0, 0);
+    let capacity = if spec.trace_every_ms > 0 {
+        (spec.max_time_s * 1000.0 / spec.trace_every_ms as f64) as usize + 1
+    } else {
+        0
+    };
+    let mut trace = Vec::with_capacity(capacity);
+    let mut result = RunResult {
+        outcome: Outcome::Completed,
+        lap_times_s: Vec::new(),
+        top_speed_mps: 0.0,
+        min_margin_m: f64::INFINITY,
+        max_abs_beta_rad: 0.0,
+        time_s: 0.0,
+        ticks: TickStats::default(),
+        stale_s: 0.0,
+        fallback_s: 0.0,
+        trace: Vec::new(),
+    };
+    let mut laps_seen = 0;
+    let mut lap_start = 0.0;
+    let max_steps = (spec.max_time_s * 1000.0).ceil() as u64;
+    for step in 0..max_steps {
+        let now = step * STEP_NS;
+        if now % spec.ins_period_ns == 0 {
+            let sample = ins.sample(plant.state(), now);
+            if estimator.step(&sample, &mut state).is_ok() {
+                have_state = true;
+                state_seq = state.header.seq;
+            }
+        }
+        if now % spec.controller_period_ns == 0 && have_state {
+            let plan = planner.tick(&state.to_array());
+            tick_ns.push(plan.tick_ns);
+            lin_ns.push(plan.times.linearize_ns);
+            qp_ns.push(plan.times.solve_ns);
+            ls_ns.push(plan.times.line_search_ns);
+            qp_iters.push(plan.qp_iterations);
+            if plan.status.is_fresh() {
+                fresh += 1;
+            } else {
+                match plan.qp_status {
+                    QpStatus::PrimalInfeasible => qp_infeasible += 1,
+                    QpStatus::MaxIterations | QpStatus::MaxTime => qp_limit += 1,
+                    _ => qp_other += 1,
+                }
+            }
+            plan_seq += 1;
+            let delay = match spec.compute_delay {
+                ComputeDelay::Fixed(d) => d,
+                ComputeDelay::Measured => plan.tick_ns.div_ceil(STEP_NS) * STEP_NS,
+            };
+            if wire::write_plan(
+                plan,
+                plan_seq,
+                now,
+                state_seq,
+                state.ins_stamp_ns,
+                0,
+                &mut plan_msg,
+            )
+            .is_ok()
+            {
+                // A plan still in flight when the next one is computed is superseded.
+                pending = Some((now + delay, plan_msg));
+            }
+        }
+        if let Some((at, msg)) = &pending
+            && *at <= now
+        {
+            // A rejected plan leaves the previous one in force; the actuator counts it.
+            let _ = actuator.set_plan(msg, now);
+            pending = None;
+        }
+        actuator.step(now, have_state.then_some(&state), &mut cmd);
+        match cmd.mode() {
+            Ok(CommandMode::Stale) => result.stale_s += 1e-3,
+            Ok(CommandMode::Fallback) | Ok(CommandMode::NoPlan) => result.fallback_s += 1e-3,
+            _ => {}
+        }
+        plant.step(&Command {
+            delta_rad: cmd.delta_rad,
+            tau_comb_r_nm: cmd.tau_comb_r_nm,
+            tau_brake_f_nm: cmd.tau_brake_f_nm,
+        });
+
+        let car = *plant.state();
+        let f = plant.frenet();
+        result.top_speed_mps = result.top_speed_mps.max(car.v);
+        result.max_abs_beta_rad = result.max_abs_beta_rad.max(car.beta.abs());
+        result.min_margin_m = result
+            .min_margin_m
+            .min(world.track.half_width_m - f.n.abs());
+        if spec.trace_every_ms > 0 && step % spec.trace_every_ms as u64 == 0 {
+            trace.push(TraceSample {
+                t_s: plant.time_s(),
+                s_m: plant.s_unwrapped(),
+                x_m: car.x,
+                y_m: car.y,
+                n_m: f.n,
+                v_mps: car.v,
+                beta_rad: car.beta,
+                r_radps: car.r,
+                delta_rad: cmd.delta_rad,
+                tau_comb_r_nm: cmd.tau_comb_r_nm,
+                tau_brake_f_nm: cmd.tau_brake_f_nm,
+            });
+        }
+        let laps = plant.laps_completed().max(0) as u32;
+        if laps > laps_seen {
+            laps_seen = laps;
+            result.lap_times_s.push(plant.time_s() - lap_start);
+            lap_start = plant.time_s();
+        }
+        match plant.status() {
+            Status::Running => {}
+            Status::SpunOut { s, t } => {
+                result.outcome = Outcome::SpunOut { s_m: s, t_s: t };
+                break;
+            }
+            Status::OffTrack { s, t } => {
+                result.outcome = Outcome::OffTrack { s_m: s, t_s: t };
+                break;
+            }
+            Status::Stalled { s, t } => {
+                result.outcome = Outcome::Stalled { s_m: s, t_s: t };
+                break;
+            }
+        }
+        if laps_seen >= spec.laps {
+            break;
+        }
+        if step + 1 == max_steps {
+            result.outcome = Outcome::TimedOut {
+                s_m: f.s,
+                t_s: plant.time_s(),
+            };
+        }
+    }
+    result.time_s = plant.time_s();
+    tick_ns.sort_unstable();
+    result.ticks = TickStats {
+        ticks: tick_ns.len() as u64,
+        fresh,
+        qp_infeasible,
+        qp_limit,
+        qp_other,
+        p50_ms: percentile_ms(&tick_ns, 0.5),
+        p99_ms: percentile_ms(&tick_ns, 0.99),
+        max_ms: tick_ns.last().map_or(0.0, |v| *v as f64 * 1e-6),
+        stages: StageStats {
+            linearize: Percentiles::of(&mut lin_ns),
+            qp_solve: Percentiles::of(&mut qp_ns),
+            line_search: Percentiles::of(&mut ls_ns),
+            qp_iterations_mean: qp_iters.iter().map(|&v| v as f64).sum::<f64>()
+                / qp_iters.len().max(1) as f64,
+            qp_iterations_max: qp_iters.iter().copied().max().unwrap_or(0),
+        },
+    };
+    result.trace = trace;
+    Ok(result)
+}
+
+/// An empty plan message to write into.
+fn blank_plan() -> shared_types::Plan {
+    shared_types::Plan {
+        header: shared_types::Header::new(shared_types::Source::Controller, 0, 0),
+        state_seq: 0,
+        ins_stamp_ns: 0,
+        s0_m: 0.0,
+        ds_m: 1.0,
+        solve_ns: 0,
+        prepare_ns: 0,
+        feedback_ns: 0,
+        n_nodes: 0,
+        lap: 0,
+        qp_iterations: 0,
+        status: 0,
+        reserved: [0; 3],
+        controls: [[0.0; 3]; shared_types::N_NODES_MAX],
+        states: [[0.0; 8]; shared_types::N_NODES_MAX],
+    }
+}

@@ -1,0 +1,76 @@
+//! The nominal MPC in the lock-step closed loop: it races the dry oval at the racing line's
+//! pace without drifting, and it spins out on the wet patch, as the paper's nominal MPC did.
+
+use closed_loop::{ControllerKind, ControllerSpec, Outcome, RunSpec, World, controllers, run};
+use controller::reference::ReferenceFile;
+use model::scenario::Scenario;
+use model::{TireSets, VehicleConfig};
+
+fn world_and_planner() -> (World, Box<dyn controller::planner::Planner>) {
+    let vehicle = VehicleConfig::builtin();
+    let tires = TireSets::builtin();
+    let spec = ControllerSpec::new(ControllerKind::Nominal);
+    let file = ReferenceFile::builtin();
+    let reference = file
+        .reference("builtin", spec.mpc.planning_margin_m)
+        .unwrap();
+    let world = World::new(
+        vehicle,
+        tires.nominal,
+        reference.clone(),
+        file.path("builtin").unwrap(),
+    );
+    let planner = controllers::build(&spec, &vehicle, &tires, &reference).unwrap();
+    (world, planner)
+}
+
+#[test]
+fn nominal_mpc_laps_the_dry_oval_at_the_racing_line_pace() {
+    let (world, mut planner) = world_and_planner();
+    let dry = Scenario::resolve("dry", world.track.lap_length()).unwrap();
+    let r = run(&world, &RunSpec::new(dry, 1, 100.0), planner.as_mut()).unwrap();
+    assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
+    assert_eq!(r.lap_times_s.len(), 1);
+    // The offline racing line laps in 21.82 s; the closed loop follows it closely.
+    let lap = r.lap_times_s[0];
+    assert!((21.0..23.0).contains(&lap), "lap time {lap}");
+    // No drift: the sideslip stays near the adhering line's (≤ 0.06 rad).
+    assert!(
+        r.max_abs_beta_rad < 0.12,
+        "max |beta| {}",
+        r.max_abs_beta_rad
+    );
+    assert!(r.min_margin_m > 0.0, "margin {}", r.min_margin_m);
+    assert_eq!(r.ticks.fresh, r.ticks.ticks, "every tick planned");
+    assert!(r.top_speed_mps > 35.0);
+}
+
+#[test]
+fn nominal_mpc_spins_out_on_the_wet_patch() {
+    let (world, mut planner) = world_and_planner();
+    let wet = Scenario::resolve("wet", world.track.lap_length()).unwrap();
+    let r = run(&world, &RunSpec::new(wet, 1, 100.0), planner.as_mut()).unwrap();
+    let Outcome::SpunOut { s_m, .. } = r.outcome else {
+        panic!("expected a spin, got {:?}", r.outcome)
+    };
+    // On the patch (s ∈ [520, 616.33) on the centerline) or just after it.
+    let s = s_m.rem_euclid(world.track.lap_length());
+    assert!(
+        (520.0..world.track.lap_length()).contains(&s) || s < 45.0,
+        "spun at s = {s}"
+    );
+}
+
+#[test]
+fn bad_controller_names_and_specs_are_clear_errors() {
+    let e = "fast".parse::<ControllerKind>().unwrap_err().to_string();
+    assert!(e.contains("fast") && e.contains("risk-averse"), "{e}");
+    let (world, mut planner) = world_and_planner();
+    let dry = Scenario::resolve("dry", world.track.lap_length()).unwrap();
+    let mut spec = RunSpec::new(dry, 1, 100.0);
+    spec.controller_period_ns = 1_500_000;
+    let e = run(&world, &spec, planner.as_mut())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("whole milliseconds"), "{e}");
+}

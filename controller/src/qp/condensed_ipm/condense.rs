@@ -1,0 +1,433 @@
+//! Condensing: eliminate the states of every chain, leaving a dense QP in `w` (workspace docs).
+//!
+//! Each chain is the implicit recursion `A Δx_k + C Δx_{k+1} + B Δū_k + D Δū_{k+1}
+//! + Bn Δx̄_k + Dn Δx̄_{k+1} = rhs` with `C` invertible, so with `P = −C⁻¹A`, `Bu = −C⁻¹B`,
+//! `Du = −C⁻¹D`, `Q = −C⁻¹Bn`, `R = −C⁻¹Dn`:
+//!
+//! ```text
+//! nominal:   x̄_{k+1} = P̄ x̄_k + B̄u ū_k + D̄u ū_{k+1} + C̄⁻¹ rhs      (Ā = a + bn, C̄ = c + dn)
+//! particle:  x_{k+1} = P x_k + Q x̄_k + R x̄_{k+1} + Bu ū_k + Du ū_{k+1} + C⁻¹ rhs
+//!                    = P x_k + (Q + R P̄) x̄_k + (Bu + R B̄u) ū_k + (Du + R D̄u) ū_{k+1} + …
+//! ```
+//!
+//! and `Δx_k = S_k Δū + c_k` with `S_k` (`NX × 3N`) nonzero only in the columns of
+//! `ū_1..ū_k`. The `S_kᵀ` are stored as `ld × NX` blocks (column `j` = state `j`'s row of
+//! `S_k`), so the recursion is `S_{k+1}ᵀ = S_kᵀ Pᵀ + S̄_kᵀ (Q + R P̄)ᵀ + …`, two tiled products
+//! of `3k × NX` by `NX × NX`; the state Hessian `Σ_k S_kᵀ diag(hx_k) S_k` of a chain is one
+//! staircase Gram update over its `NX·N` columns; the CVaR rows' gradients are the `e` columns.
+//! Per chain that is about `NX²·9N²` flops for the recursion and `NX·3N³` for the Gram.
+
+use model::{NU, NX};
+
+use super::kernels::{self, gemm_nt, gram_lower};
+use super::workspace::IpmWorkspace;
+use crate::qp::{MatXU, MatXX, MpcQp, VecX};
+
+/// A `C` block was singular.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SingularDynamics;
+
+/// Condense `qp` into `ws.h`, `ws.f`, `ws.at` and the sides' right-hand sides and mask.
+pub fn condense_in_place(ws: &mut IpmWorkspace, qp: &MpcQp) -> Result<(), SingularDynamics> {
+    let l = ws.layout;
+    ws.h.fill(0.0);
+    ws.f.fill(0.0);
+    ws.f0 = 0.0;
+    nominal_chain(ws, qp)?;
+    for i in 1..=l.m {
+        particle_chain(ws, qp, i)?;
+    }
+    controls_and_risk(ws, qp);
+    sides(ws, qp);
+    Ok(())
+}
+
+fn inverse(c: &MatXX) -> Result<MatXX, SingularDynamics> {
+    let inv = c.try_inverse().ok_or(SingularDynamics)?;
+    if inv.iter().all(|v| v.is_finite()) {
+        Ok(inv)
+    } else {
+        Err(SingularDynamics)
+    }
+}
+
+/// Add `Mᵀ` (`NX × NU`) into rows `row..row + NU` of the `ld × NX` block `blk`.
+fn add_rows(blk: &mut [f64], ld: usize, row: usize, m: &MatXU, assign: bool) {
+    for j in 0..NX {
+        for a in 0..NU {
+            let e = &mut blk[j * ld + row + a];
+            *e = if assign { m[(j, a)] } else { *e + m[(j, a)] };
+        }
+    }
+}
+
+/// `S_{k+1}ᵀ` (block `k`) from block `k − 1` of the same buffer: `S_kᵀ Pᵀ`, overwriting.
+fn propagate(ws_isa: kernels::Isa, s: &mut [f64], ld: usize, k: usize, p: &MatXX) {
+    let blk = ld * NX;
+    let (prev, cur) = s.split_at_mut(k * blk);
+    gemm_nt(
+        ws_isa,
+        &mut cur[..blk],
+        ld,
+        NU * k,
+        NX,
+        &prev[(k - 1) * blk..],
+        ld,
+        p.as_slice(),
+        NX,
+        NX,
+        1.0,
+        false,
+    );
+}
+
+/// Node `k` of a chain whose `S_kᵀ` is `blk` and affine part `c`: the state weights, the
+/// gradient `S_kᵀ (hx ∘ c + gx)` into `f` and the constant `½ cᵀ hx c + gxᵀ c` into `f0`.
+fn node_cost(
+    isa: kernels::Isa,
+    f: &mut [f64],
+    f0: &mut f64,
+    chain_w: &mut [f64],
+    blk: &[f64],
+    ld: usize,
+    k: usize,
+    hx: &VecX,
+    gx: &VecX,
+    c: &VecX,
+) {
+    let len = NU * k;
+    chain_w[NX * (k - 1)..NX * k].copy_from_slice(hx.as_slice());
+    *f0 += c.dot(&(0.5 * hx.component_mul(c) + gx));
+    let g = hx.component_mul(c) + gx;
+    for j in 0..NX {
+        if g[j] != 0.0 {
+            kernels::axpy(isa, g[j], &blk[j * ld..j * ld + len], &mut f[..len]);
+        }
+    }
+}
+
+fn nominal_chain(ws: &mut IpmWorkspace, qp: &MpcQp) -> Result<(), SingularDynamics> {
+    let l = ws.layout;
+    let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
+    ws.c_nom[0] = VecX::zeros();
+    for k in 0..l.n {
+        let b = &qp.dynamics[d.interval(0, k)];
+        let c_inv = inverse(&(b.c + b.dn))?;
+        let p = -(c_inv * (b.a + b.bn));
+        let bu = -(c_inv * b.b);
+        let du = -(c_inv * b.d);
+        ws.c_inv[d.interval(0, k)] = c_inv;
+        ws.p_nom[k] = p;
+        ws.bu_nom[k] = bu;
+        ws.du_nom[k] = du;
+        ws.c_nom[k + 1] = p * ws.c_nom[k] + c_inv * b.rhs;
+        if k > 0 {
+            propagate(ws.isa, &mut ws.s_nom, ld, k, &p);
+            add_rows(&mut ws.s_nom[k * blk..], ld, NU * (k - 1), &bu, false);
+        }
+        add_rows(&mut ws.s_nom[k * blk..], ld, NU * k, &du, true);
+
+        // node k + 1: cost and the node rows through S̄
+        let kk = k + 1;
+        let s_blk = &ws.s_nom[k * blk..(k + 1) * blk];
+        let node = d.node(0, kk);
+        node_cost(
+            ws.isa,
+            &mut ws.f,
+            &mut ws.f0,
+            &mut ws.chain_w,
+            s_blk,
+            ld,
+            kk,
+            &qp.hx[node],
+            &qp.gx[node],
+            &ws.c_nom[kk],
+        );
+        for j in 0..l.nr {
+            let row = &qp.node_rows[d.node_row(kk, j)];
+            let col = &mut ws.at[l.col_node(kk, j) * ld..][..ld];
+            col.fill(0.0);
+            for s in 0..NX {
+                if row.cx[s] != 0.0 {
+                    kernels::axpy(
+                        ws.isa,
+                        row.cx[s],
+                        &s_blk[s * ld..s * ld + NU * kk],
+                        &mut col[..NU * kk],
+                    );
+                }
+            }
+            for a in 0..NU {
+                col[NU * k + a] += row.cu[a];
+            }
+            let offset = row.cx.dot(&ws.c_nom[kk]);
+            let r = d.node_row(kk, j);
+            ws.node_soft[r] = if row.soft_weight > 0.0 { -1.0 } else { 0.0 };
+            ws.f[l.slack(r)] = row.soft_weight;
+            set_side(
+                &mut ws.h_side,
+                &mut ws.on,
+                l.slack_lo + r,
+                -row.slack_lo,
+                true,
+            );
+            set_side(
+                &mut ws.h_side,
+                &mut ws.on,
+                l.node_hi + r,
+                row.hi - offset,
+                row.hi.is_finite(),
+            );
+            set_side(
+                &mut ws.h_side,
+                &mut ws.on,
+                l.node_lo + r,
+                offset - row.lo,
+                row.lo.is_finite(),
+            );
+        }
+    }
+    gram_lower(
+        ws.isa,
+        &mut ws.h,
+        ld,
+        l.nu,
+        &ws.s_nom,
+        ld,
+        &ws.chain_w,
+        l.chain_shape(),
+    );
+    Ok(())
+}
+
+fn particle_chain(ws: &mut IpmWorkspace, qp: &MpcQp, i: usize) -> Result<(), SingularDynamics> {
+    let l = ws.layout;
+    let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
+    let cv = qp.cvar.as_ref().expect("particles have CVaR data");
+    let e = cv.e_index;
+    ws.c_part[0] = VecX::zeros();
+    for k in 0..l.n {
+        let b = &qp.dynamics[d.interval(i, k)];
+        let c_inv = inverse(&b.c)?;
+        ws.c_inv[d.interval(i, k)] = c_inv;
+        let p = -(c_inv * b.a);
+        let q = -(c_inv * b.bn);
+        let r = -(c_inv * b.dn);
+        // x̄_{k+1} folded in: the nominal enters through x̄_k and ū only
+        let q_full: MatXX = q + r * ws.p_nom[k];
+        let bu: MatXU = -(c_inv * b.b) + r * ws.bu_nom[k];
+        let du: MatXU = -(c_inv * b.d) + r * ws.du_nom[k];
+        ws.c_part[k + 1] = p * ws.c_part[k] + q * ws.c_nom[k] + r * ws.c_nom[k + 1] + c_inv * b.rhs;
+        if k > 0 {
+            propagate(ws.isa, &mut ws.s_part, ld, k, &p);
+            if q_full.iter().any(|v| *v != 0.0) {
+                gemm_nt(
+                    ws.isa,
+                    &mut ws.s_part[k * blk..(k + 1) * blk],
+                    ld,
+                    NU * k,
+                    NX,
+                    &ws.s_nom[(k - 1) * blk..],
+                    ld,
+                    q_full.as_slice(),
+                    NX,
+                    NX,
+                    1.0,
+                    true,
+                );
+            }
+            add_rows(&mut ws.s_part[k * blk..], ld, NU * (k - 1), &bu, false);
+        }
+        add_rows(&mut ws.s_part[k * blk..], ld, NU * k, &du, true);
+
+        let kk = k + 1;
+        let s_blk = &ws.s_part[k * blk..(k + 1) * blk];
+        let node = d.node(i, kk);
+        node_cost(
+            ws.isa,
+            &mut ws.f,
+            &mut ws.f0,
+            &mut ws.chain_w,
+            s_blk,
+            ld,
+            kk,
+            &qp.hx[node],
+            &qp.gx[node],
+            &ws.c_part[kk],
+        );
+        // CVaR rows (i, kk): gradient = column e of S_kkᵀ, offset c_kk[e]
+        ws.at[l.col_cvar(i, kk) * ld..][..ld].copy_from_slice(&s_blk[e * ld..(e + 1) * ld]);
+        let off = ws.c_part[kk][e];
+        let c = d.cvar(i, kk);
+        set_side(
+            &mut ws.h_side,
+            &mut ws.on,
+            l.cv_plus + c,
+            cv.b_plus[c] - off,
+            true,
+        );
+        set_side(
+            &mut ws.h_side,
+            &mut ws.on,
+            l.cv_minus + c,
+            cv.b_minus[c] + off,
+            true,
+        );
+    }
+    gram_lower(
+        ws.isa,
+        &mut ws.h,
+        ld,
+        l.nu,
+        &ws.s_part,
+        ld,
+        &ws.chain_w,
+        l.chain_shape(),
+    );
+    Ok(())
+}
+
+fn controls_and_risk(ws: &mut IpmWorkspace, qp: &MpcQp) {
+    let l = ws.layout;
+    let ld = l.ld;
+    for k in 1..=l.n {
+        for j in 0..NU {
+            let c = NU * (k - 1) + j;
+            ws.h[c * ld + c] += qp.hu[k][j];
+            if k < l.n {
+                ws.h[c * ld + c + NU] += qp.hu_next[k][j];
+            }
+            ws.f[c] += qp.gu[k][j];
+        }
+    }
+    ws.h_slack = qp.h_node_slack;
+    ws.m_alpha = 0.0;
+    ws.sum_sigma = 0.0;
+    ws.h_y = 0.0;
+    ws.h_sigma = 0.0;
+    if let Some(cv) = &qp.cvar {
+        ws.m_alpha = cv.m_alpha;
+        ws.sum_sigma = if cv.slack_weight > 0.0 { -1.0 } else { 0.0 };
+        ws.h_y = qp.h_y;
+        ws.h_sigma = cv.h_sigma;
+        let xi = l.xi();
+        ws.h[xi * ld + xi] = qp.h_xi;
+        ws.f[xi] = qp.g_xi;
+        for i in 1..=l.m {
+            ws.f[l.y(i)] = qp.g_y[i - 1];
+        }
+        ws.f[l.sigma()] = cv.slack_weight;
+    }
+}
+
+fn set_side(h: &mut [f64], on: &mut [f64], s: usize, value: f64, finite: bool) {
+    h[s] = if finite { value } else { 0.0 };
+    on[s] = if finite { 1.0 } else { 0.0 };
+}
+
+/// The control boxes, sum row and `y` bounds (node and CVaR sides are set with their rows).
+fn sides(ws: &mut IpmWorkspace, qp: &MpcQp) {
+    let l = ws.layout;
+    for k in 1..=l.n {
+        for j in 0..NU {
+            let c = NU * (k - 1) + j;
+            let (lo, hi) = (qp.u_lo[k - 1][j], qp.u_hi[k - 1][j]);
+            set_side(&mut ws.h_side, &mut ws.on, l.box_hi + c, hi, hi.is_finite());
+            set_side(
+                &mut ws.h_side,
+                &mut ws.on,
+                l.box_lo + c,
+                -lo,
+                lo.is_finite(),
+            );
+        }
+    }
+    if let Some(cv) = &qp.cvar {
+        set_side(&mut ws.h_side, &mut ws.on, l.sum, cv.b_sum, true);
+        for i in 1..=l.m {
+            set_side(
+                &mut ws.h_side,
+                &mut ws.on,
+                l.y_lo + i - 1,
+                -cv.y_lo[i - 1],
+                true,
+            );
+        }
+        set_side(&mut ws.h_side, &mut ws.on, l.sigma_lo, -cv.sigma_lo, true);
+    }
+    ws.n_on = ws.on.iter().filter(|v| **v > 0.0).count();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::{DynBlock, InitialNode, QpDims, QpSolution, VecU};
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+
+    /// `S w + c` of the last chain condensed equals the forward simulation of its dynamics.
+    #[test]
+    fn condensed_states_match_forward_simulation() {
+        let mut s = 5;
+        for (n, m) in [(2, 0), (2, 1), (5, 1), (6, 2)] {
+            let dims = QpDims {
+                horizon: n,
+                particles: m,
+                node_rows: 1,
+                initial: InitialNode::Fixed,
+            };
+            let mut qp = MpcQp::new(dims).unwrap();
+            for (idx, b) in qp.dynamics.iter_mut().enumerate() {
+                let r = |s: &mut u64| MatXX::from_fn(|_, _| 0.3 * lcg(s));
+                *b = DynBlock {
+                    a: -MatXX::identity() + r(&mut s),
+                    c: MatXX::identity() + r(&mut s),
+                    b: MatXU::from_fn(|_, _| lcg(&mut s)),
+                    d: MatXU::from_fn(|_, _| lcg(&mut s)),
+                    bn: if idx >= n { r(&mut s) } else { MatXX::zeros() },
+                    dn: if idx >= n { r(&mut s) } else { MatXX::zeros() },
+                    rhs: VecX::from_fn(|_, _| lcg(&mut s)),
+                };
+            }
+            let mut ws = IpmWorkspace::new(&dims);
+            condense_in_place(&mut ws, &qp).unwrap();
+            let l = ws.layout;
+            let w: Vec<f64> = (0..l.nw).map(|_| lcg(&mut s)).collect();
+            let mut sol = QpSolution::new(&dims);
+            for k in 1..=n {
+                sol.du[k] = VecU::from_column_slice(&w[3 * (k - 1)..3 * k]);
+            }
+            for i in 0..=m {
+                for k in 0..n {
+                    let b = &qp.dynamics[dims.interval(i, k)];
+                    let x = sol.dx[dims.node(i, k)];
+                    let mut r = b.rhs - b.b * sol.du[k] - b.d * sol.du[k + 1];
+                    r -= b.a * x
+                        + b.bn * sol.dx[dims.node(0, k)]
+                        + b.dn * sol.dx[dims.node(0, k + 1)];
+                    let c = if i == 0 { b.c + b.dn } else { b.c };
+                    sol.dx[dims.node(i, k + 1)] = c.try_inverse().unwrap() * r;
+                }
+            }
+            let (chain, buf, cs) = if m == 0 {
+                (0, &ws.s_nom, &ws.c_nom)
+            } else {
+                (m, &ws.s_part, &ws.c_part)
+            };
+            for k in 1..=n {
+                let blk = &buf[(k - 1) * l.ld * NX..];
+                for j in 0..NX {
+                    let v: f64 =
+                        (0..3 * k).map(|c| blk[j * l.ld + c] * w[c]).sum::<f64>() + cs[k][j];
+                    let e = sol.dx[dims.node(chain, k)][j];
+                    assert!((v - e).abs() < 1e-10, "n={n} m={m} k={k} j={j}: {v} vs {e}");
+                }
+            }
+        }
+    }
+}

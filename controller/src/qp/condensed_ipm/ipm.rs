@@ -1,0 +1,639 @@
+//! Mehrotra's predictor–corrector interior-point method on the condensed QP
+//!
+//! ```text
+//! min ½ wᵀ H w + fᵀ w   s.t.  G w + s = h,  s ≥ 0,   multipliers z ≥ 0,
+//! ```
+//!
+//! with residuals `r_d = H w + f + Gᵀ z`, `r_p = G w + s − h` and `μ = sᵀz / m` over the `m`
+//! finite sides. Each iteration factors the normal matrix `H + Gᵀ Z S⁻¹ G` once (`normal`) and
+//! solves it several times with that factor: the affine-scaling (predictor) direction, the
+//! combined direction with Mehrotra's centering `σ = (μ_aff / μ)³` and second-order term
+//! `Δs_aff ∘ Δz_aff`, then up to `centrality_correctors` Gondzio correctors, each kept only
+//! if it lengthens the step. One step length for primal and dual, a fraction
+//! `η = max(step_fraction, 1 − μ)` of the way to the boundary (with a fixed `η` the gap could
+//! shrink by at most `1/(1 − η)` per iteration at the end).
+//!
+//! # Work per iteration
+//! The factorization dominates; each solve costs two passes over the row matrix (`Gᵀq` for the
+//! right-hand side, `GΔw` for `Δs`). `G w` is carried along (`G w ← G w + α(−r_p − Δs)`, exact
+//! since every direction satisfies `G Δw + Δs = −r_p`) and recomputed from scratch before
+//! convergence is accepted; the pass for `Gᵀz` is fused with the predictor's `Gᵀq`.
+//!
+//! # Start
+//! Cold: the least-squares point of CVXOPT's `coneqp` — solve the normal equations with
+//! `D = I`, i.e. `min ½wᵀHw + fᵀw + ½‖G w − h‖²`, set `s = h − G w`, `z = G w − h`, and shift
+//! `s` and `z` by `1 + max(−s)` (resp. `−z`) where that is needed to make them positive.
+//! Warm (a setting): see [`warm_start`].
+//!
+//! # Termination
+//! * Solved: `‖r_p‖∞ ≤ tol_feas·max(1, ‖h‖∞, ‖G w‖∞)`, `‖r_d‖∞ ≤ tol_feas·max(1, ‖f‖∞,
+//!   ‖H w‖∞, ‖Gᵀ z‖∞)` and `sᵀz ≤ tol_gap_abs` or `sᵀz ≤ tol_gap_rel·max(1, |objective|)`;
+//!   AlmostSolved: the same with the reduced tolerances, when the iteration stalls or runs out.
+//! * Primal infeasible: the duals approach a Farkas certificate — with `ẑ = z/‖z‖∞`,
+//!   `hᵀẑ < −tol_infeas` and `‖Gᵀẑ‖∞ ≤ tol_infeas·|hᵀẑ|` while the primal residual is not
+//!   converged. For a feasible problem `hᵀz ≥ wᵀGᵀz` at any feasible `w`, so this cannot hold
+//!   unless a feasible point has norm `≳ 1/tol_infeas`. When the step length collapses the same
+//!   test is applied with the reduced tolerance.
+//! * Dual infeasible (unbounded): `‖w‖∞` beyond `1e10` along a direction `ŵ = w/‖w‖∞` with
+//!   `H ŵ ≈ 0`, `fᵀŵ < 0` and `G ŵ ≤ 0` (to `tol_infeas`).
+//! * Numerical error: a non-finite iterate, or a normal matrix that stays indefinite after the
+//!   regularization retries, or a collapsed step with none of the above.
+
+use super::CondensedIpmSettings;
+use super::kernels::{self, symv_lower};
+use super::normal;
+use super::rows::Rows;
+use super::workspace::{Direction, IpmWorkspace};
+
+/// How the iteration ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    Solved,
+    AlmostSolved,
+    MaxIterations,
+    PrimalInfeasible,
+    DualInfeasible,
+    NumericalError,
+}
+
+/// Residual norms of the current iterate.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Measure {
+    /// Relative primal and dual residuals.
+    pub pres: f64,
+    pub dres: f64,
+    /// `sᵀz`, and relative to the objective.
+    pub gap: f64,
+    pub gap_rel: f64,
+    /// `sᵀz / m`.
+    pub mu: f64,
+    /// Scale of the dual residual, `max(1, ‖f‖∞, ‖H w‖∞, ‖Gᵀ z‖∞)`.
+    pub dscale: f64,
+    /// Whether every residual is finite.
+    pub finite: bool,
+}
+
+impl Measure {
+    fn converged(&self, feas: f64, gap_abs: f64, gap_rel: f64) -> bool {
+        self.finite
+            && self.pres <= feas
+            && self.dres <= feas
+            && (self.gap <= gap_abs || self.gap_rel <= gap_rel)
+    }
+}
+
+/// The rows of the QP in `ws`, borrowing only the fields they read (so that the scratch
+/// fields stay writable).
+macro_rules! rows {
+    ($ws:expr) => {
+        Rows {
+            l: &$ws.layout,
+            at: &$ws.at,
+            on: &$ws.on,
+            m_alpha: $ws.m_alpha,
+            sum_sigma: $ws.sum_sigma,
+            node_soft: &$ws.node_soft,
+            isa: $ws.isa,
+        }
+    };
+}
+
+fn amax(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+/// `out = H w` over all of `w` (the `(Δy, Δσ, t)` Hessian is diagonal).
+fn hessian_times(ws: &IpmWorkspace, w: &[f64], out: &mut [f64]) {
+    let l = &ws.layout;
+    symv_lower(&ws.h, l.ld, l.nz, w, out);
+    if l.m > 0 {
+        for i in 1..=l.m {
+            out[l.y(i)] = ws.h_y * w[l.y(i)];
+        }
+        out[l.sigma()] = ws.h_sigma * w[l.sigma()];
+    }
+    for r in 0..l.nt {
+        out[l.slack(r)] = ws.h_slack * w[l.slack(r)];
+    }
+}
+
+/// Residuals of the current iterate (from the carried `G w`): `r_p`, the weights `d = z/s`,
+/// `Gᵀz` and `r_d`, and in the same pass over the rows the predictor's right-hand side
+/// `Gᵀ(z − D r_p) − r_d` into `ws.rhs`.
+fn measure(ws: &mut IpmWorkspace) -> Measure {
+    let l = ws.layout;
+    let mut gap = 0.0;
+    let (mut rp, mut hn, mut gn, mut dmax) = (0f64, 0f64, 0f64, 0f64);
+    for s in 0..l.sides {
+        let on = ws.on[s];
+        let v = on * (ws.g_w[s] + ws.it.s[s] - ws.h_side[s]);
+        ws.r_p[s] = v;
+        rp = rp.max(v.abs());
+        hn = hn.max(ws.h_side[s].abs());
+        gn = gn.max(ws.g_w[s].abs());
+        gap += on * ws.it.s[s] * ws.it.z[s];
+        let d = on * ws.it.z[s] / ws.it.s[s];
+        ws.d[s] = d;
+        dmax = dmax.max(d);
+        // the predictor's r_c = s∘z: q = r_c/s − d r_p
+        ws.q[s] = on * ws.it.z[s] - d * v;
+    }
+    ws.stiff = dmax > STIFF;
+    rows!(ws).apply_t2(&ws.it.z, &ws.q, &mut ws.t_col, &mut ws.gt_z, &mut ws.rhs);
+    let mut hw = std::mem::take(&mut ws.hw);
+    hessian_times(ws, &ws.it.w, &mut hw);
+    ws.hw = hw;
+    let mut pobj = 0.0;
+    for i in 0..l.nw {
+        let rd = ws.hw[i] + ws.f[i] + ws.gt_z[i];
+        ws.r_d[i] = rd;
+        ws.rhs[i] -= rd;
+        pobj += ws.it.w[i] * (0.5 * ws.hw[i] + ws.f[i]);
+    }
+    let dscale = 1f64.max(amax(&ws.f)).max(amax(&ws.hw)).max(amax(&ws.gt_z));
+    let m = Measure {
+        pres: rp / 1f64.max(hn).max(gn),
+        dres: amax(&ws.r_d) / dscale,
+        gap,
+        gap_rel: gap / 1f64.max((pobj + ws.f0).abs()),
+        mu: if ws.n_on > 0 {
+            gap / ws.n_on as f64
+        } else {
+            0.0
+        },
+        dscale,
+        finite: false,
+    };
+    Measure {
+        finite: [m.pres, m.dres, m.gap, pobj].iter().all(|v| v.is_finite()),
+        ..m
+    }
+}
+
+/// `G w` of the current iterate from scratch.
+fn exact_gw(ws: &mut IpmWorkspace) {
+    rows!(ws).apply(&ws.it.w, &mut ws.t_col, &mut ws.g_w);
+}
+
+/// Whether the duals are a Farkas certificate of primal infeasibility to `tol` (module docs);
+/// uses `ws.gt_z` from [`measure`].
+fn primal_infeasible(ws: &IpmWorkspace, tol: f64) -> bool {
+    let zn = amax(&ws.it.z);
+    if !(zn > 0.0 && zn.is_finite()) {
+        return false;
+    }
+    let hz: f64 = ws
+        .h_side
+        .iter()
+        .zip(&ws.it.z)
+        .map(|(h, z)| h * z)
+        .sum::<f64>()
+        / zn;
+    hz < -tol && amax(&ws.gt_z) / zn <= tol * -hz
+}
+
+/// Whether `w` has run off along a direction of unboundedness (module docs). Uses `ws.e`,
+/// `ws.r_c` as scratch.
+fn dual_infeasible(ws: &mut IpmWorkspace, tol: f64) -> bool {
+    let wn = amax(&ws.it.w);
+    if !(wn > 1e10 && wn.is_finite()) {
+        return false;
+    }
+    let fw: f64 = ws.f.iter().zip(&ws.it.w).map(|(f, w)| f * w).sum::<f64>() / wn;
+    if fw >= -tol {
+        return false;
+    }
+    let hw_n = amax(&ws.hw) / wn;
+    let mut e = std::mem::take(&mut ws.e);
+    e.copy_from_slice(&ws.it.w);
+    e.iter_mut().for_each(|v| *v /= wn);
+    rows!(ws).apply(&e, &mut ws.t_col, &mut ws.r_c);
+    let g_pos = ws.r_c.iter().fold(0f64, |m, v| m.max(*v));
+    ws.e = e;
+    hw_n <= tol && g_pos <= tol
+}
+
+/// Solve the Newton system with the current factorization into `dir`:
+///
+/// ```text
+/// (H + GᵀDG) Δw = −r_d + Gᵀ(S⁻¹ r_c − D r_p),   Δs = −r_p − G Δw,   Δz = −S⁻¹(r_c + Z Δs)
+/// ```
+///
+/// for the complementarity target `ws.r_c` and either the residuals `ws.r_d`, `ws.r_p`
+/// (`residuals`) or zero ones (a centering correction). With `rhs_ready` the right-hand side
+/// is already in `ws.rhs` (the predictor's, from [`measure`]).
+fn newton(ws: &mut IpmWorkspace, dir: &mut Direction, residuals: bool, rhs_ready: bool) {
+    let l = ws.layout;
+    let res = if residuals { 1.0 } else { 0.0 };
+    let mut rhs = std::mem::take(&mut ws.rhs);
+    if !rhs_ready {
+        for s in 0..l.sides {
+            ws.q[s] = ws.on[s] * ws.r_c[s] / ws.it.s[s] - res * ws.d[s] * ws.r_p[s];
+        }
+        rows!(ws).apply_t(&ws.q, &mut ws.t_col, &mut rhs);
+        for (x, rd) in rhs.iter_mut().zip(&ws.r_d) {
+            *x -= res * rd;
+        }
+    }
+    dir.w.copy_from_slice(&rhs);
+    ws.rhs = rhs;
+    normal::solve(ws, &mut dir.w);
+    rows!(ws).apply(&dir.w, &mut ws.t_col, &mut ws.q);
+    for s in 0..l.sides {
+        let on = ws.on[s];
+        let ds = on * (-res * ws.r_p[s] - ws.q[s]);
+        dir.s[s] = ds;
+        dir.z[s] = on * (-ws.r_c[s] - ws.it.z[s] * ds) / ws.it.s[s];
+    }
+}
+
+/// Accuracy repair of the final direction of an iteration whose weights are stiff.
+///
+/// The first block row of the unreduced system, `H Δw + Gᵀ Δz = −r_d`, has the residual
+/// `e = −K δ` for a rounding error `δ` of `Δw`: amplified by `d = z/s`, which reaches `1e13`
+/// when the gap closes, and `e` goes straight into the next dual residual. So:
+/// * each variable with a simple bound (`Δū` boxes, `Δy`, `Δσ`, node slacks) takes its `e`
+///   into the dual step of its stiffest bound side (if `d > 1` there), which is exact for the
+///   first block row and only costs `s·e`, with `s < z`, in the complementarity row;
+/// * what is left (in directions that are not stiff) goes through up to `refine` steps of
+///   iterative refinement, solving for `(δw, δs, δz)` with right-hand side `(e, 0, 0)`, while
+///   `‖e‖∞ > tol`.
+fn repair(ws: &mut IpmWorkspace, dir: &mut Direction, refine: u32, tol: f64) {
+    let l = ws.layout;
+    let mut e = std::mem::take(&mut ws.e);
+    let mut hd = std::mem::take(&mut ws.hw_dir);
+    for step in 0..=refine {
+        // e = −r_d − H Δw − Gᵀ Δz, then into the stiff simple bounds
+        rows!(ws).apply_t(&dir.z, &mut ws.t_col, &mut e);
+        hessian_times(ws, &dir.w, &mut hd);
+        for ((ei, hi), rd) in e.iter_mut().zip(&hd).zip(&ws.r_d) {
+            *ei = -rd - hi - *ei;
+        }
+        absorb_into_bounds(ws, &mut e, &mut dir.z);
+        if !(amax(&e) > tol) || step == refine {
+            break;
+        }
+        normal::solve(ws, &mut e);
+        kernels::axpy(ws.isa, 1.0, &e, &mut dir.w);
+        rows!(ws).apply(&e, &mut ws.t_col, &mut ws.q);
+        for s in 0..l.sides {
+            // δs = −G δw, δz = −S⁻¹ Z δs
+            let ds = -ws.on[s] * ws.q[s];
+            dir.s[s] += ds;
+            dir.z[s] -= ws.it.z[s] * ds / ws.it.s[s];
+        }
+    }
+    ws.e = e;
+    ws.hw_dir = hd;
+}
+
+/// For every variable `v` with a simple bound side `b` (gradient `±1` on `v` only), move the
+/// first-block residual `e_v` into `Δz_b` of the stiffer side when its `d > 1`, zeroing `e_v`.
+fn absorb_into_bounds(ws: &IpmWorkspace, e: &mut [f64], dz: &mut [f64]) {
+    let l = &ws.layout;
+    let mut fold = |v: usize, sides: &[(usize, f64)]| {
+        let mut best: Option<(usize, f64)> = None;
+        for &(s, sign) in sides {
+            if ws.on[s] > 0.0 && ws.d[s] > 1.0 && best.is_none_or(|(b, _)| ws.d[s] > ws.d[b]) {
+                best = Some((s, sign));
+            }
+        }
+        if let Some((s, sign)) = best {
+            dz[s] += sign * e[v];
+            e[v] = 0.0;
+        }
+    };
+    for c in 0..l.nu {
+        fold(c, &[(l.box_hi + c, 1.0), (l.box_lo + c, -1.0)]);
+    }
+    if l.m > 0 {
+        for i in 1..=l.m {
+            fold(l.y(i), &[(l.y_lo + i - 1, -1.0)]);
+        }
+        fold(l.sigma(), &[(l.sigma_lo, -1.0)]);
+    }
+    for r in 0..l.nt {
+        fold(l.slack(r), &[(l.slack_lo + r, -1.0)]);
+    }
+}
+
+/// Largest `α ≤ 1` keeping `x + α dx ≥ 0` on the finite sides.
+fn max_step(x: &[f64], dx: &[f64], on: &[f64]) -> f64 {
+    let mut a = 1f64;
+    for ((xi, di), m) in x.iter().zip(dx).zip(on) {
+        // masked sides have dx = 0
+        if *di < 0.0 && *m > 0.0 {
+            a = a.min(-xi / di);
+        }
+    }
+    a
+}
+
+fn step_length(ws: &IpmWorkspace, dir: &Direction) -> f64 {
+    max_step(&ws.it.s, &dir.s, &ws.on).min(max_step(&ws.it.z, &dir.z, &ws.on))
+}
+
+/// Largest `d = z/s` up to which the normal equations are solved without [`repair`].
+const STIFF: f64 = 1e6;
+
+/// Gondzio's multiple centrality correctors: while they lengthen the step, add to `dir` the
+/// solution of `H Δ + GᵀΔz = 0`, `G Δ + Δs = 0`, `Z Δs + S Δz = t`, where `t` moves the
+/// products `(s + α̃Δs)(z + α̃Δz)` at a trial step `α̃ = min(1, α + 0.2)` into
+/// `[0.1, 10]·σμ`. `trial` is scratch. Returns the step length of the final direction.
+fn centrality_correctors(
+    ws: &mut IpmWorkspace,
+    dir: &mut Direction,
+    trial: &mut Direction,
+    mut alpha: f64,
+    target: f64,
+    count: u32,
+) -> f64 {
+    let l = ws.layout;
+    for _ in 0..count {
+        if alpha >= 0.999 {
+            break;
+        }
+        let a_t = (alpha + 0.2).min(1.0);
+        let (lo, hi) = (0.1 * target, 10.0 * target);
+        for s in 0..l.sides {
+            let v = (ws.it.s[s] + a_t * dir.s[s]) * (ws.it.z[s] + a_t * dir.z[s]);
+            let t = if v < lo {
+                lo - v
+            } else if v > hi {
+                (hi - v).max(-hi)
+            } else {
+                0.0
+            };
+            // Z Δs + S Δz = t, i.e. r_c = −t
+            ws.r_c[s] = -ws.on[s] * t;
+        }
+        newton(ws, trial, false, false);
+        for (t, d) in trial.w.iter_mut().zip(&dir.w) {
+            *t += d;
+        }
+        for (t, d) in trial.s.iter_mut().zip(&dir.s) {
+            *t += d;
+        }
+        for (t, d) in trial.z.iter_mut().zip(&dir.z) {
+            *t += d;
+        }
+        let a_new = step_length(ws, trial);
+        if a_new <= alpha {
+            break;
+        }
+        std::mem::swap(dir, trial);
+        alpha = a_new;
+    }
+    alpha
+}
+
+/// Cold start (module docs). False if the `D = I` normal matrix cannot be factored.
+fn cold_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
+    let l = ws.layout;
+    ws.d.copy_from_slice(&ws.on);
+    if normal::factor(ws, set.regularization, 4).is_err() {
+        return false;
+    }
+    for s in 0..l.sides {
+        ws.q[s] = ws.on[s] * ws.h_side[s];
+    }
+    let mut rhs = std::mem::take(&mut ws.rhs);
+    rows!(ws).apply_t(&ws.q, &mut ws.t_col, &mut rhs);
+    for (x, f) in rhs.iter_mut().zip(&ws.f) {
+        *x -= f;
+    }
+    normal::solve(ws, &mut rhs);
+    ws.it.w.copy_from_slice(&rhs);
+    ws.rhs = rhs;
+    exact_gw(ws);
+    for s in 0..l.sides {
+        let on = ws.on[s];
+        ws.it.s[s] = on * (ws.h_side[s] - ws.g_w[s]) + (1.0 - on);
+        ws.it.z[s] = on * (ws.g_w[s] - ws.h_side[s]);
+    }
+    shift_positive(&mut ws.it.s, &ws.on);
+    shift_positive(&mut ws.it.z, &ws.on);
+    true
+}
+
+/// CVXOPT's shift: if `min(x) ≤ 1e-8·max(1, ‖x‖∞)`, add `1 − min(x)` to every finite side.
+fn shift_positive(x: &mut [f64], on: &[f64]) {
+    let (mut t, mut n) = (f64::NEG_INFINITY, 0f64);
+    for (xi, m) in x.iter().zip(on) {
+        if *m > 0.0 {
+            t = t.max(-xi);
+            n = n.max(xi.abs());
+        }
+    }
+    if t >= -1e-8 * n.max(1.0) {
+        for (xi, m) in x.iter_mut().zip(on) {
+            *xi += m * (1.0 + t);
+        }
+    }
+}
+
+/// Warm start from the previous solve: `w = 0` (a real-time iteration's next QP is in the
+/// step from the new iterate, which the previous step has just moved to), the previous slacks
+/// and duals each raised to at least `floor`. Returns false when there is nothing to start
+/// from.
+fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
+    if !ws.prev_valid {
+        return false;
+    }
+    let floor = set.warm_start_floor;
+    ws.it.w.fill(0.0);
+    for s in 0..ws.layout.sides {
+        let on = ws.on[s];
+        ws.it.s[s] = on * ws.prev.s[s].max(floor) + (1.0 - on);
+        ws.it.z[s] = on * ws.prev.z[s].max(floor);
+    }
+    exact_gw(ws);
+    true
+}
+
+/// Run the method on the condensed QP in `ws`; returns the outcome and the iterations taken.
+pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) {
+    let started = (set.warm_start && warm_start(ws, set)) || cold_start(ws, set);
+    if !started {
+        return (Outcome::NumericalError, 0);
+    }
+    let converged = |m: &Measure| m.converged(set.tol_feas, set.tol_gap_abs, set.tol_gap_rel);
+    let reduced = |m: &Measure| {
+        m.converged(
+            set.reduced_tol_feas,
+            set.reduced_tol_gap_abs,
+            set.reduced_tol_gap_rel,
+        )
+    };
+    let mut aff = std::mem::take(&mut ws.aff);
+    let mut dir = std::mem::take(&mut ws.dir);
+    let mut iter = 0;
+    // whether `ws.g_w` was computed from scratch for the current iterate
+    let mut exact = true;
+    let outcome = loop {
+        let mut m = measure(ws);
+        if converged(&m) && !exact {
+            exact_gw(ws);
+            m = measure(ws);
+        }
+        if !m.finite {
+            break Outcome::NumericalError;
+        }
+        if converged(&m) {
+            break Outcome::Solved;
+        }
+        if m.pres > set.tol_feas && primal_infeasible(ws, set.tol_infeas) {
+            break Outcome::PrimalInfeasible;
+        }
+        if dual_infeasible(ws, set.tol_infeas) {
+            break Outcome::DualInfeasible;
+        }
+        if iter >= set.max_iter {
+            break if reduced(&m) {
+                Outcome::AlmostSolved
+            } else {
+                Outcome::MaxIterations
+            };
+        }
+        if normal::factor(ws, set.regularization, 4).is_err() {
+            break if reduced(&m) {
+                Outcome::AlmostSolved
+            } else {
+                Outcome::NumericalError
+            };
+        }
+        // predictor (its right-hand side came with `measure`)
+        for s in 0..ws.layout.sides {
+            ws.r_c[s] = ws.it.s[s] * ws.it.z[s];
+        }
+        newton(ws, &mut aff, true, true);
+        let a_aff = step_length(ws, &aff);
+        let sigma = if ws.n_on > 0 && m.mu > 0.0 {
+            let mut mu_aff = 0.0;
+            for s in 0..ws.layout.sides {
+                mu_aff +=
+                    ws.on[s] * (ws.it.s[s] + a_aff * aff.s[s]) * (ws.it.z[s] + a_aff * aff.z[s]);
+            }
+            (mu_aff / ws.n_on as f64 / m.mu).clamp(0.0, 1.0).powi(3)
+        } else {
+            0.0
+        };
+        // corrector
+        for s in 0..ws.layout.sides {
+            ws.r_c[s] = ws.it.s[s] * ws.it.z[s] + aff.s[s] * aff.z[s] - ws.on[s] * sigma * m.mu;
+        }
+        newton(ws, &mut dir, true, false);
+        let mut alpha = step_length(ws, &dir);
+        alpha = centrality_correctors(
+            ws,
+            &mut dir,
+            &mut aff,
+            alpha,
+            sigma * m.mu,
+            set.centrality_correctors,
+        );
+        if ws.stiff {
+            repair(
+                ws,
+                &mut dir,
+                set.refine_steps,
+                0.1 * set.tol_feas * m.dscale,
+            );
+            alpha = step_length(ws, &dir);
+        }
+        // towards 1 as μ → 0: with a fixed η the gap can only shrink by 1/(1 − η) per step
+        let eta = set.step_fraction.max(1.0 - m.mu);
+        let alpha = (eta * alpha).min(1.0);
+        kernels::axpy(ws.isa, alpha, &dir.w, &mut ws.it.w);
+        kernels::axpy(ws.isa, alpha, &dir.s, &mut ws.it.s);
+        kernels::axpy(ws.isa, alpha, &dir.z, &mut ws.it.z);
+        for s in 0..ws.layout.sides {
+            // G Δw = −r_p − Δs on the finite sides (masked ones stay 0)
+            ws.g_w[s] -= alpha * (ws.r_p[s] + dir.s[s]);
+        }
+        exact = false;
+        iter += 1;
+        if alpha < 1e-10 {
+            let m = measure(ws);
+            if !converged(&m) {
+                break if reduced(&m) {
+                    Outcome::AlmostSolved
+                } else if primal_infeasible(ws, set.reduced_tol_feas) {
+                    Outcome::PrimalInfeasible
+                } else {
+                    Outcome::NumericalError
+                };
+            }
+        }
+    };
+    ws.aff = aff;
+    ws.dir = dir;
+    if matches!(outcome, Outcome::Solved | Outcome::AlmostSolved) {
+        ws.prev.w.copy_from_slice(&ws.it.w);
+        ws.prev.s.copy_from_slice(&ws.it.s);
+        ws.prev.z.copy_from_slice(&ws.it.z);
+        ws.prev_valid = true;
+    }
+    (outcome, iter)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::condensed_ipm::condense::condense_in_place;
+    use crate::qp::condensed_ipm::test_util::{lcg, random_qp};
+
+    /// The structured normal-equation solve equals a dense solve of `H + GᵀDG` built column by
+    /// column from the operators.
+    #[test]
+    fn normal_equations_match_dense_assembly() {
+        let mut seed = 7;
+        for (n, m, nr) in [(2, 0, 1), (3, 1, 2), (4, 3, 1), (5, 2, 0)] {
+            let qp = random_qp(n, m, nr, &mut seed);
+            let mut ws = IpmWorkspace::new(&qp.dims);
+            condense_in_place(&mut ws, &qp).unwrap();
+            let l = ws.layout;
+            for s in 0..l.sides {
+                // weights over many orders of magnitude, as near a solution
+                ws.d[s] = ws.on[s] * 10f64.powf(18.0 * (lcg(&mut seed) + 0.5) - 8.0);
+            }
+            normal::factor(&mut ws, 0.0, 0).unwrap();
+            let nw = l.nw;
+            let mut dense = vec![0.0; nw * nw];
+            let mut e = vec![0.0; nw];
+            let mut col = vec![0.0; nw];
+            let mut gcol = vec![0.0; l.sides];
+            let mut t = vec![0.0; l.cols()];
+            let mut back = vec![0.0; nw];
+            for j in 0..nw {
+                e.fill(0.0);
+                e[j] = 1.0;
+                hessian_times(&ws, &e, &mut col);
+                rows!(ws).apply(&e, &mut t, &mut gcol);
+                for (g, d) in gcol.iter_mut().zip(&ws.d) {
+                    *g *= d;
+                }
+                rows!(ws).apply_t(&gcol, &mut t, &mut back);
+                for i in 0..nw {
+                    dense[i + j * nw] = col[i] + back[i];
+                }
+            }
+            let b: Vec<f64> = (0..nw).map(|_| lcg(&mut seed)).collect();
+            let mut x = b.clone();
+            normal::solve(&mut ws, &mut x);
+            let mut worst = 0f64;
+            for i in 0..nw {
+                let r: f64 = (0..nw).map(|j| dense[i + j * nw] * x[j]).sum::<f64>() - b[i];
+                let scale: f64 = (0..nw)
+                    .map(|j| (dense[i + j * nw] * x[j]).abs())
+                    .fold(1.0, f64::max);
+                worst = worst.max(r.abs() / scale);
+            }
+            println!("n={n} m={m} nr={nr}: relative residual {worst:e}");
+            assert!(
+                worst < 1e-9,
+                "n={n} m={m} nr={nr}: relative residual {worst:e}"
+            );
+        }
+    }
+}

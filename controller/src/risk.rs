@@ -1,0 +1,82 @@
+//! The risk-averse MPC (paper §IV): the real-time iteration over the nominal chain and `M`
+//! particle chains, with each particle's LQR gains installed for the horizon before the tick.
+//!
+//! The RA-OCP itself is the shared assembler of [`crate::ocp`] with `M ≥ 1`; this module only
+//! adds what the particles need at run time: their feedback gains along the current horizon,
+//! precomputed along the lap ([`crate::lqr`]).
+
+use model::NX;
+use model::vehicle::ix;
+
+use crate::lqr::{self, GainSchedule};
+use crate::planner::Planner;
+use crate::qp::QpBackend;
+use crate::rti::{Plan, Rti};
+
+/// The risk-averse planner: the RTI over `1 + M` chains plus the gain schedules.
+pub struct RiskAverse<B: QpBackend> {
+    rti: Rti<B>,
+    schedules: Vec<GainSchedule>,
+}
+
+/// Why the risk-averse planner could not be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum RiskSetupError {
+    #[error("{schedules} gain schedules for {particles} particles")]
+    ParticleCount { particles: usize, schedules: usize },
+}
+
+impl<B: QpBackend> RiskAverse<B> {
+    /// Wrap `rti` (built with `1 + M` tire parameter sets) with one schedule per particle.
+    pub fn new(rti: Rti<B>, schedules: Vec<GainSchedule>) -> Result<Self, RiskSetupError> {
+        let particles = rti.ocp().dims().particles;
+        if schedules.len() != particles {
+            return Err(RiskSetupError::ParticleCount {
+                particles,
+                schedules: schedules.len(),
+            });
+        }
+        Ok(Self { rti, schedules })
+    }
+
+    pub fn rti(&self) -> &Rti<B> {
+        &self.rti
+    }
+
+    pub fn schedules(&self) -> &[GainSchedule] {
+        &self.schedules
+    }
+}
+
+impl<B: QpBackend> Planner for RiskAverse<B> {
+    fn tick(&mut self, state: &[f64; NX]) -> &Plan {
+        if state[ix::T].is_finite() {
+            // Counts were checked in `new`, so installing cannot fail.
+            let _ = lqr::install(self.rti.ocp_mut(), &self.schedules, state[ix::T]);
+        }
+        self.rti.tick(state)
+    }
+
+    fn plan(&self) -> &Plan {
+        self.rti.plan()
+    }
+
+    fn prime(&mut self, state: &[f64; NX], iterations: usize) -> &Plan {
+        if state[ix::T].is_finite() {
+            let _ = lqr::install(self.rti.ocp_mut(), &self.schedules, state[ix::T]);
+        }
+        self.rti.prime(state, iterations)
+    }
+
+    fn reset(&mut self) {
+        self.rti.reset()
+    }
+
+    fn backend_name(&self) -> &'static str {
+        self.rti.backend_name()
+    }
+
+    fn particles(&self) -> usize {
+        self.rti.ocp().dims().particles
+    }
+}

@@ -1,0 +1,512 @@
+//! The condensed interior-point backend against clarabel and the backend-independent KKT check.
+
+mod qp_support;
+
+use controller::ocp::{Iterate, Ocp, Scaling};
+use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
+use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::qp::kkt;
+use controller::qp::{
+    InitialNode, MatXX, MpcQp, QpBackend, QpDims, QpSolution, QpStatus, SetupError, VecU, VecX,
+};
+use controller::reference::{Reference, ReferenceFile};
+use controller::rti::Rti;
+use controller::settings::MpcSettings;
+use controller::sqp::SqpSettings;
+use model::vehicle::ix;
+use model::{TireSets, VehicleConfig};
+use qp_support::{Shape, active_count, random_qp, rng};
+
+fn dims(horizon: usize, particles: usize, node_rows: usize) -> QpDims {
+    QpDims {
+        horizon,
+        particles,
+        node_rows,
+        initial: InitialNode::Fixed,
+    }
+}
+
+fn ipm(d: &QpDims) -> CondensedIpm {
+    CondensedIpm::setup(d, &CondensedIpmSettings::default()).expect("setup")
+}
+
+fn clarabel(d: &QpDims) -> ClarabelBackend {
+    ClarabelBackend::setup(d, &ClarabelSettings::default()).expect("setup")
+}
+
+/// Largest difference of the primal steps, relative to `1 + ‖reference‖∞`: the states,
+/// controls and node-row slacks, and apart the risk variables `(Δξ, Δy, Δσ)`.
+fn primal_diff(a: &QpSolution, b: &QpSolution) -> (f64, f64) {
+    let mut diff = 0f64;
+    let mut mag = 0f64;
+    let mut v = |x: &[f64], y: &[f64]| {
+        for (p, q) in x.iter().zip(y) {
+            diff = diff.max((p - q).abs());
+            mag = mag.max(q.abs());
+        }
+    };
+    for (x, y) in a.dx.iter().zip(&b.dx) {
+        v(x.as_slice(), y.as_slice());
+    }
+    for (x, y) in a.du.iter().zip(&b.du) {
+        v(x.as_slice(), y.as_slice());
+    }
+    v(&a.d_node_slack, &b.d_node_slack);
+    let steps = diff / (1.0 + mag);
+    let (mut diff, mut mag) = (0f64, 0f64);
+    for (p, q) in a
+        .d_y
+        .iter()
+        .chain([&a.d_xi, &a.d_sigma])
+        .zip(b.d_y.iter().chain([&b.d_xi, &b.d_sigma]))
+    {
+        diff = diff.max((p - q).abs());
+        mag = mag.max(q.abs());
+    }
+    (steps, diff / (1.0 + mag))
+}
+
+/// What a comparison found.
+#[derive(Debug, Default, Clone, Copy)]
+struct Agreement {
+    primal: f64,
+    risk: f64,
+    objective: f64,
+    kkt_rel: f64,
+    kkt_abs: f64,
+}
+
+impl Agreement {
+    fn worst(self, o: Agreement) -> Agreement {
+        Agreement {
+            primal: self.primal.max(o.primal),
+            risk: self.risk.max(o.risk),
+            objective: self.objective.max(o.objective),
+            kkt_rel: self.kkt_rel.max(o.kkt_rel),
+            kkt_abs: self.kkt_abs.max(o.kkt_abs),
+        }
+    }
+}
+
+/// Tolerances for the agreement checks: both backends at 1e-10, so that the primal solutions
+/// are accurate to well below the 1e-6 compared (at the default 1e-8 either backend's primal
+/// error on a degenerate QP can reach a few 1e-6).
+fn tight_ipm() -> CondensedIpmSettings {
+    CondensedIpmSettings {
+        tol_feas: 1e-10,
+        tol_gap_abs: 1e-10,
+        tol_gap_rel: 1e-10,
+        ..CondensedIpmSettings::default()
+    }
+}
+
+fn tight_clarabel() -> ClarabelSettings {
+    ClarabelSettings {
+        tol_feas: 1e-10,
+        tol_gap_abs: 1e-10,
+        tol_gap_rel: 1e-10,
+        ..ClarabelSettings::default()
+    }
+}
+
+/// The backends to compare, at the default settings and at tight tolerances.
+struct Pair {
+    ours: CondensedIpm,
+    theirs: ClarabelBackend,
+    ours_tight: CondensedIpm,
+    theirs_tight: ClarabelBackend,
+}
+
+impl Pair {
+    fn new(d: &QpDims) -> Self {
+        Self {
+            ours: ipm(d),
+            theirs: clarabel(d),
+            ours_tight: CondensedIpm::setup(d, &tight_ipm()).unwrap(),
+            theirs_tight: ClarabelBackend::setup(d, &tight_clarabel()).unwrap(),
+        }
+    }
+
+    /// At the default settings the statuses agree and a usable solution satisfies the KKT
+    /// conditions; at tight tolerances the primal steps and objectives agree.
+    ///
+    /// `risk_tol` bounds the risk variables' difference: in the MPC's QPs their only curvature
+    /// is the proximal `1e-3`, and along `(Δξ, Δy_i) ∝ (−1, 1)` an active CVaR row and the sum
+    /// row (`Mα = 1`) both stay put, so a gap `g` leaves them determined to `≈ √(g/1e-3)`.
+    fn compare(&mut self, qp: &MpcQp, what: &str, risk_tol: f64) -> (QpSolution, Agreement) {
+        let mut a = QpSolution::new(&qp.dims);
+        let mut b = QpSolution::new(&qp.dims);
+        let sa = self.ours.solve(qp, &mut a);
+        let sb = self.theirs.solve(qp, &mut b);
+        assert_eq!(sa, sb, "{what}: status");
+        if !sa.is_usable() {
+            return (a, Agreement::default());
+        }
+        let f = kkt::objective(qp, &a);
+        assert!(
+            (a.objective - f).abs() <= 1e-12 * (1.0 + f.abs()),
+            "{what}: objective field"
+        );
+        let rel = kkt::relative_residuals(qp, &a);
+        let abs = kkt::residuals(qp, &a);
+        assert!(rel.max() <= 1e-6, "{what}: relative {rel:?}");
+        assert!(abs.max() <= 1e-4, "{what}: absolute {abs:?}");
+        assert!(
+            (a.objective - b.objective).abs() <= 1e-7 * (1.0 + b.objective.abs()),
+            "{what}: objectives {} vs {}",
+            a.objective,
+            b.objective
+        );
+        let mut at = QpSolution::new(&qp.dims);
+        let mut bt = QpSolution::new(&qp.dims);
+        assert!(
+            self.ours_tight.solve(qp, &mut at).is_usable(),
+            "{what}: tight"
+        );
+        assert!(
+            self.theirs_tight.solve(qp, &mut bt).is_usable(),
+            "{what}: clarabel tight"
+        );
+        let (primal, risk) = primal_diff(&at, &bt);
+        let ag = Agreement {
+            primal,
+            risk,
+            objective: (at.objective - bt.objective).abs() / (1.0 + bt.objective.abs()),
+            kkt_rel: rel.max(),
+            kkt_abs: abs.max(),
+        };
+        assert!(ag.primal <= 1e-6, "{what}: primal {ag:?}");
+        assert!(ag.risk <= risk_tol, "{what}: risk variables {ag:?}");
+        assert!(ag.objective <= 1e-8, "{what}: objective {ag:?}");
+        (a, ag)
+    }
+}
+
+#[test]
+fn random_structured_qps_match_clarabel() {
+    let mut seed = 1000;
+    let mut active = 0;
+    let mut worst = Agreement::default();
+    let mut iters = (0u32, 0u32);
+    for m in [0, 1, 3, 10] {
+        for n in [3, 4, 7, 12, 20, 32] {
+            for node_rows in [0, 2] {
+                let d = dims(n, m, node_rows);
+                let mut pair = Pair::new(&d);
+                for shape in [
+                    Shape::default(),
+                    Shape {
+                        p_infinite: 0.6,
+                        margin: 3.0,
+                        gradient: 0.3,
+                        ..Shape::default()
+                    },
+                ] {
+                    seed += 1;
+                    let (qp, _) = random_qp(&mut rng(seed), d, &shape);
+                    let what = format!("seed {seed} {d:?}");
+                    let (sol, ag) = pair.compare(&qp, &what, 1e-6);
+                    worst = worst.worst(ag);
+                    active += active_count(&sol);
+                    iters.0 += sol.iterations;
+                    iters.1 += 1;
+                }
+            }
+        }
+    }
+    println!(
+        "worst agreement {worst:?}; mean iterations {:.1}; active rows {active}",
+        f64::from(iters.0) / f64::from(iters.1)
+    );
+    assert!(active > 1000, "only {active} active rows");
+}
+
+#[test]
+fn cvar_rows_active_and_inactive() {
+    // Pull Δe hard one way (CVaR rows bite) and not at all (they do not).
+    for (seed, pull) in [(40, 5.0), (41, 0.0), (42, -5.0)] {
+        let d = dims(10, 4, 1);
+        let (mut qp, _) = random_qp(&mut rng(seed), d, &Shape::default());
+        for i in 1..=4 {
+            for k in 1..=10 {
+                qp.gx[d.node(i, k)][ix::E] = pull;
+            }
+        }
+        let (sol, _) = Pair::new(&d).compare(&qp, &format!("pull {pull}"), 1e-6);
+        let cvar_active = sol
+            .mu_cvar_plus
+            .iter()
+            .chain(&sol.mu_cvar_minus)
+            .filter(|v| **v > 1e-4)
+            .count();
+        if pull != 0.0 {
+            assert!(cvar_active > 0, "pull {pull}: no CVaR row active");
+        }
+    }
+}
+
+#[test]
+fn contradictory_bounds_are_primal_infeasible() {
+    let d = dims(4, 0, 1);
+    let (mut qp, _) = random_qp(&mut rng(7), d, &Shape::default());
+    qp.u_lo[2][1] = 1.0;
+    qp.u_hi[2][1] = 0.5;
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(ipm(&d).solve(&qp, &mut sol), QpStatus::PrimalInfeasible);
+    // a contradiction through the dynamics: a node row that the fixed x_1 cannot meet
+    let d = dims(3, 0, 1);
+    let mut qp = MpcQp::new(d).unwrap();
+    for b in &mut qp.dynamics {
+        b.c = MatXX::identity();
+        b.a = -MatXX::identity();
+    }
+    qp.dynamics[0].rhs = VecX::repeat(1.0); // x_1 = 1 whatever u
+    qp.hx.iter_mut().for_each(|h| *h = VecX::repeat(1.0));
+    qp.hu.iter_mut().for_each(|h| *h = VecU::repeat(1.0));
+    qp.u_lo.iter_mut().for_each(|v| *v = VecU::repeat(-1.0));
+    qp.u_hi.iter_mut().for_each(|v| *v = VecU::repeat(1.0));
+    let row = &mut qp.node_rows[d.node_row(1, 0)];
+    row.cx[0] = 1.0;
+    row.hi = 0.0; // x_1[0] ≤ 0
+    let mut sol = QpSolution::new(&d);
+    let status = ipm(&d).solve(&qp, &mut sol);
+    assert_eq!(status, QpStatus::PrimalInfeasible);
+    assert_eq!(clarabel(&d).solve(&qp, &mut QpSolution::new(&d)), status);
+    assert!(sol.dx.iter().all(|x| x.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn unmeetable_cvar_sum_row_is_primal_infeasible() {
+    let d = dims(3, 2, 0);
+    let (mut qp, _) = random_qp(&mut rng(8), d, &Shape::default());
+    let cv = qp.cvar.as_mut().unwrap();
+    cv.b_plus.fill(0.0);
+    cv.b_minus.fill(0.0);
+    cv.y_lo.fill(0.0);
+    cv.m_alpha = 2.0 * 0.3;
+    cv.b_sum = -1.0;
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(ipm(&d).solve(&qp, &mut sol), QpStatus::PrimalInfeasible);
+    assert!(sol.objective.is_nan());
+    assert!(sol.du.iter().all(|u| u.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn unbounded_objective_is_not_usable() {
+    let d = dims(1, 0, 0);
+    let mut qp = MpcQp::new(d).unwrap();
+    qp.dynamics[0].c = MatXX::identity();
+    qp.hx[1] = VecX::repeat(1.0);
+    qp.gu[1] = VecU::new(1.0, 0.0, 0.0);
+    let mut sol = QpSolution::new(&d);
+    let status = ipm(&d).solve(&qp, &mut sol);
+    assert!(!status.is_usable(), "{status:?}");
+}
+
+#[test]
+fn bad_numbers_are_invalid_data_and_leave_the_solution_alone() {
+    let d = dims(3, 1, 1);
+    let (qp, _) = random_qp(&mut rng(9), d, &Shape::default());
+    let mut b = ipm(&d);
+    let untouched = QpSolution::new(&d);
+    type Spoil = fn(&mut MpcQp);
+    let bad: [(&str, Spoil); 8] = [
+        ("NaN in A", |q| q.dynamics[1].a[(2, 3)] = f64::NAN),
+        ("NaN in a bound", |q| q.u_lo[0][0] = f64::NAN),
+        ("inf in the Hessian", |q| q.hx[2][0] = f64::INFINITY),
+        ("NaN in b_plus", |q| {
+            q.cvar.as_mut().unwrap().b_plus[0] = f64::NAN
+        }),
+        ("lower bound +inf", |q| q.u_lo[1][2] = f64::INFINITY),
+        ("upper bound -inf", |q| {
+            q.node_rows[1].hi = f64::NEG_INFINITY
+        }),
+        ("e_index moved", |q| q.cvar.as_mut().unwrap().e_index = 0),
+        ("short array", |q| _ = q.gx.pop()),
+    ];
+    for (what, spoil) in bad {
+        let mut q = qp.clone();
+        spoil(&mut q);
+        let mut sol = QpSolution::new(&d);
+        assert_eq!(b.solve(&q, &mut sol), QpStatus::InvalidData, "{what}");
+        assert_eq!(sol, untouched, "{what}");
+    }
+    let other = dims(4, 1, 1);
+    let (q, _) = random_qp(&mut rng(10), other, &Shape::default());
+    assert_eq!(
+        b.solve(&q, &mut QpSolution::new(&other)),
+        QpStatus::InvalidData
+    );
+    assert_eq!(
+        b.solve(&qp, &mut QpSolution::new(&other)),
+        QpStatus::InvalidData
+    );
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(b.solve(&qp, &mut sol), QpStatus::Solved, "after bad data");
+}
+
+#[test]
+fn singular_dynamics_and_huge_numbers_do_not_panic() {
+    let d = dims(3, 1, 1);
+    let (qp, _) = random_qp(&mut rng(11), d, &Shape::default());
+    let mut singular = qp.clone();
+    singular.dynamics[1].c = MatXX::zeros();
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(ipm(&d).solve(&singular, &mut sol), QpStatus::NumericalError);
+    let mut huge = qp;
+    huge.hx[3][1] = 1e300;
+    huge.gu[2][0] = -1e300;
+    huge.dynamics[0].rhs[0] = 1e300;
+    let status = ipm(&d).solve(&huge, &mut sol);
+    assert!(
+        !status.is_usable() || kkt::relative_residuals(&huge, &sol).max() <= 1e-6,
+        "{status:?}"
+    );
+}
+
+#[test]
+fn iteration_limit_is_reported() {
+    let d = dims(6, 3, 2);
+    let (qp, _) = random_qp(&mut rng(12), d, &Shape::default());
+    let s = CondensedIpmSettings {
+        max_iter: 2,
+        ..CondensedIpmSettings::default()
+    };
+    let mut b = CondensedIpm::setup(&d, &s).unwrap();
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(b.solve(&qp, &mut sol), QpStatus::MaxIterations);
+    assert_eq!(sol.iterations, 2);
+}
+
+#[test]
+fn settings_and_dimensions_are_checked_at_setup() {
+    let ok = dims(3, 0, 0);
+    assert!(CondensedIpmSettings::default().validate().is_ok());
+    let bad = [
+        CondensedIpmSettings {
+            max_iter: 0,
+            ..Default::default()
+        },
+        CondensedIpmSettings {
+            tol_feas: 0.0,
+            ..Default::default()
+        },
+        CondensedIpmSettings {
+            reduced_tol_feas: 1e-12,
+            ..Default::default()
+        },
+        CondensedIpmSettings {
+            step_fraction: 1.0,
+            ..Default::default()
+        },
+        CondensedIpmSettings {
+            regularization: f64::NAN,
+            ..Default::default()
+        },
+        CondensedIpmSettings {
+            warm_start_floor: 0.0,
+            ..Default::default()
+        },
+    ];
+    for s in bad {
+        assert!(
+            matches!(s.validate(), Err(SetupError::Settings { .. })),
+            "{s:?}"
+        );
+        assert!(matches!(
+            CondensedIpm::setup(&ok, &s),
+            Err(SetupError::Settings { .. })
+        ));
+    }
+    let periodic = QpDims {
+        initial: InitialNode::Periodic,
+        ..ok
+    };
+    assert!(matches!(
+        CondensedIpm::setup(&periodic, &CondensedIpmSettings::default()),
+        Err(SetupError::Unsupported { .. })
+    ));
+    assert!(matches!(
+        CondensedIpm::setup(&dims(0, 0, 0), &CondensedIpmSettings::default()),
+        Err(SetupError::Dimension { .. })
+    ));
+    assert_eq!(ipm(&ok).name(), "condensed-ipm");
+}
+
+/// The MPC's assembler with `m` particles (the paper's sample sets, cycled).
+fn real_ocp(m: usize) -> (Ocp, Reference) {
+    let veh = VehicleConfig::builtin();
+    let settings = MpcSettings::default();
+    let sets = TireSets::builtin();
+    let mut theta = vec![sets.nominal];
+    theta.extend((0..m).map(|i| sets.mpc[i % sets.mpc.len()]));
+    let ocp = Ocp::new(
+        veh.chassis,
+        veh.limits,
+        theta,
+        settings.ocp(),
+        Scaling::default(),
+    )
+    .unwrap();
+    let reference = ReferenceFile::builtin()
+        .reference("builtin", settings.planning_margin_m)
+        .unwrap();
+    (ocp, reference)
+}
+
+/// Real QPs along the closed loop of the nominal RTI (driven by clarabel), linearized for
+/// `m` particles at the nominal iterates (particles start on the nominal).
+fn real_qps(m: usize, count: usize) -> Vec<MpcQp> {
+    let (ocp0, reference) = real_ocp(0);
+    let mut rti: Rti<ClarabelBackend> = Rti::new(
+        ocp0,
+        reference.clone(),
+        &ClarabelSettings::default(),
+        SqpSettings::default(),
+    )
+    .unwrap();
+    let (mut ocp, _) = real_ocp(m);
+    let d = *ocp.dims();
+    let mut it = Iterate::new(&d);
+    let mut out = Vec::new();
+    let mut s = 30.0;
+    for tick in 0..count * 3 {
+        let mut x = reference.at(s).x;
+        x[ix::T] = s;
+        x[ix::E] += 0.4 * (tick as f64 * 0.3).sin();
+        rti.tick(&x);
+        s += 2.0;
+        if tick % 3 == 2 {
+            let nominal = rti.iterate();
+            it.s0 = nominal.s0;
+            it.u.copy_from_slice(&nominal.u);
+            for i in 0..=m {
+                for k in 0..=d.horizon {
+                    it.x[d.node(i, k)] = nominal.x[k];
+                }
+            }
+            it.xi = 0.0;
+            it.y.iter_mut().for_each(|y| *y = 0.0);
+            let mut qp = MpcQp::new(d).unwrap();
+            ocp.linearize(&it, &reference, &mut qp);
+            out.push(qp);
+        }
+    }
+    out
+}
+
+#[test]
+fn real_mpc_qps_match_clarabel() {
+    for (m, count) in [(0, 6), (10, 2)] {
+        let qps = real_qps(m, count);
+        let d = qps[0].dims;
+        let mut pair = Pair::new(&d);
+        let mut worst = Agreement::default();
+        for (j, qp) in qps.iter().enumerate() {
+            let (sol, ag) = pair.compare(qp, &format!("M={m} QP {j}"), 1e-3);
+            worst = worst.worst(ag);
+            println!("M={m} QP {j}: {} iterations, {ag:?}", sol.iterations);
+        }
+        println!("M={m}: worst {worst:?}");
+    }
+}
