@@ -5,8 +5,9 @@ use std::str::FromStr;
 use controller::lqr::{self, LqrSettings};
 use controller::ocp::{Ocp, Scaling};
 use controller::planner::Planner;
-use controller::qp::SetupError;
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
+use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::qp::{QpBackend, SetupError};
 use controller::reference::Reference;
 use controller::risk::RiskAverse;
 use controller::rti::Rti;
@@ -68,6 +69,34 @@ impl std::fmt::Display for ControllerKind {
     }
 }
 
+/// The QP backend of the real-time controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BackendKind {
+    /// The structure-exploiting condensed interior-point solver (the default).
+    #[default]
+    CondensedIpm,
+    /// clarabel on the full-space sparse QP (the reference).
+    Clarabel,
+}
+
+/// An unknown backend name.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown QP backend `{0}`: expected condensed-ipm or clarabel")]
+pub struct UnknownBackend(pub String);
+
+impl FromStr for BackendKind {
+    type Err = UnknownBackend;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "condensed-ipm" => Ok(Self::CondensedIpm),
+            "clarabel" => Ok(Self::Clarabel),
+            _ => Err(UnknownBackend(s.to_owned())),
+        }
+    }
+}
+
 /// Everything that defines a controller of an experiment.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerSpec {
@@ -77,6 +106,7 @@ pub struct ControllerSpec {
     pub samples: Option<usize>,
     pub lqr: LqrSettings,
     pub sqp: SqpSettings,
+    pub backend: BackendKind,
 }
 
 impl ControllerSpec {
@@ -88,6 +118,7 @@ impl ControllerSpec {
             samples: None,
             lqr: LqrSettings::default(),
             sqp: SqpSettings::default(),
+            backend: BackendKind::default(),
         }
     }
 
@@ -140,6 +171,31 @@ pub fn build(
     tires: &TireSets,
     reference: &Reference,
 ) -> Result<Box<dyn Planner>, BuildError> {
+    match spec.backend {
+        BackendKind::CondensedIpm => build_with::<CondensedIpm>(
+            spec,
+            vehicle,
+            tires,
+            reference,
+            &CondensedIpmSettings::default(),
+        ),
+        BackendKind::Clarabel => build_with::<ClarabelBackend>(
+            spec,
+            vehicle,
+            tires,
+            reference,
+            &ClarabelSettings::default(),
+        ),
+    }
+}
+
+fn build_with<B: QpBackend + 'static>(
+    spec: &ControllerSpec,
+    vehicle: &VehicleConfig,
+    tires: &TireSets,
+    reference: &Reference,
+    backend: &B::Settings,
+) -> Result<Box<dyn Planner>, BuildError> {
     spec.mpc.validate()?;
     let thetas = spec.thetas(tires)?;
     let ocp = Ocp::new(
@@ -149,12 +205,7 @@ pub fn build(
         spec.mpc.ocp(),
         Scaling::default(),
     )?;
-    let rti: Rti<ClarabelBackend> = Rti::new(
-        ocp,
-        reference.clone(),
-        &ClarabelSettings::default(),
-        spec.sqp,
-    )?;
+    let rti: Rti<B> = Rti::new(ocp, reference.clone(), backend, spec.sqp)?;
     if thetas.len() == 1 {
         return Ok(Box::new(rti));
     }

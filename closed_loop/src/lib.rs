@@ -5,7 +5,7 @@
 pub mod controllers;
 pub mod runner;
 
-pub use controllers::{ControllerKind, ControllerSpec};
+pub use controllers::{BackendKind, ControllerKind, ControllerSpec};
 pub use runner::{
     ComputeDelay, Outcome, Percentiles, RunResult, RunSpec, StageStats, TickStats, World, run,
 };

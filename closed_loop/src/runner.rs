@@ -19,6 +19,9 @@ use plant::{CarState, Command, Ins, InsNoise, Plant, PlantSettings, Status};
 use serde::Serialize;
 use shared_types::{ActuatorCommand, CommandMode, VehicleState};
 
+/// Default start: the beginning of the back straight on the racing line [m].
+pub const DEFAULT_START_S_M: f64 = 290.0;
+
 /// When a tick's plan reaches the actuator.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ComputeDelay {
@@ -33,8 +36,13 @@ pub enum ComputeDelay {
 pub struct RunSpec {
     /// The plant's friction map.
     pub scenario: Scenario,
-    /// Laps to complete (crossings of the centerline's `s = 0`, from a flying start there).
+    /// Flying laps to complete: timed between crossings of the centerline's `s = 0`, after an
+    /// out-lap from `start_s_m`.
     pub laps: u32,
+    /// Where the car starts, on the racing line [m of its arc length], at the line's speed.
+    /// The default, the start of the back straight, has the car take turn 2 and the wet
+    /// patch once before the first flying lap begins, as the paper's car arrived at it.
+    pub start_s_m: f64,
     /// Controller period [ns] (10 ms: 100 Hz).
     pub controller_period_ns: u64,
     pub compute_delay: ComputeDelay,
@@ -60,6 +68,7 @@ impl RunSpec {
         Self {
             scenario,
             laps,
+            start_s_m: DEFAULT_START_S_M,
             controller_period_ns: (1e9 / rate_hz).round() as u64,
             compute_delay: ComputeDelay::Fixed(5_000_000),
             ins_period_ns: 4_000_000,
@@ -236,13 +245,13 @@ impl World {
         }
     }
 
-    /// The car on the racing line at its start, at the line's speed plus `dv` [m/s].
-    pub fn initial_state(&self, dv: f64) -> CarState {
-        let mut x = self.reference.at(0.0).x;
+    /// The car on the racing line at `s` [m], at the line's speed plus `dv` [m/s].
+    pub fn initial_state(&self, s: f64, dv: f64) -> CarState {
+        let mut x = self.reference.at(s).x;
         let v = x[ix::V];
         x[ix::V] = v + dv;
         x[ix::OMEGA_R] *= (v + dv) / v;
-        x[ix::T] = 0.0;
+        x[ix::T] = s;
         CarState::from_path_state(&self.path, &x)
     }
 }
@@ -263,9 +272,9 @@ pub fn run(
 ) -> Result<RunResult, RunError> {
     const STEP_NS: u64 = 1_000_000;
     if spec.controller_period_ns == 0
-        || spec.controller_period_ns % STEP_NS != 0
+        || !spec.controller_period_ns.is_multiple_of(STEP_NS)
         || spec.ins_period_ns == 0
-        || spec.ins_period_ns % STEP_NS != 0
+        || !spec.ins_period_ns.is_multiple_of(STEP_NS)
     {
         return Err(RunError::Spec(
             "controller and INS periods must be whole milliseconds",
@@ -276,7 +285,10 @@ pub fn run(
             "need at least one lap and a positive time limit",
         ));
     }
-    if !spec.ins_noise.is_valid() || !spec.initial_speed_offset_mps.is_finite() {
+    if !spec.ins_noise.is_valid()
+        || !spec.initial_speed_offset_mps.is_finite()
+        || !spec.start_s_m.is_finite()
+    {
         return Err(RunError::Spec(
             "INS noise and the speed offset must be finite (noise ≥ 0)",
         ));
@@ -288,7 +300,7 @@ pub fn run(
         world.track.clone(),
         spec.scenario.clone(),
         settings,
-        world.initial_state(spec.initial_speed_offset_mps),
+        world.initial_state(spec.start_s_m, spec.initial_speed_offset_mps),
     )?;
     let mut ins = Ins::new(spec.ins_noise, spec.seed);
     let mut estimator = Estimator::new(
@@ -298,7 +310,7 @@ pub fn run(
     .map_err(RunError::Estimator)?;
     let mut actuator =
         Actuator::new(ActuatorSettings::for_vehicle(&world.vehicle)).map_err(RunError::Actuator)?;
-    let start = world.initial_state(spec.initial_speed_offset_mps);
+    let start = world.initial_state(spec.start_s_m, spec.initial_speed_offset_mps);
     let mut start_state = VehicleState::default();
     estimator
         .step(
@@ -343,19 +355,20 @@ pub fn run(
         fallback_s: 0.0,
         trace: Vec::new(),
     };
-    let mut laps_seen = 0;
-    let mut lap_start = 0.0;
+    // Crossings of the start line: the first ends the out-lap, each later one a flying lap.
+    let mut crossings = 0;
+    let mut lap_start = f64::NAN;
     let max_steps = (spec.max_time_s * 1000.0).ceil() as u64;
     for step in 0..max_steps {
         let now = step * STEP_NS;
-        if now % spec.ins_period_ns == 0 {
+        if now.is_multiple_of(spec.ins_period_ns) {
             let sample = ins.sample(plant.state(), now);
             if estimator.step(&sample, &mut state).is_ok() {
                 have_state = true;
                 state_seq = state.header.seq;
             }
         }
-        if now % spec.controller_period_ns == 0 && have_state {
+        if now.is_multiple_of(spec.controller_period_ns) && have_state {
             let plan = planner.tick(&state.to_array());
             tick_ns.push(plan.tick_ns);
             lin_ns.push(plan.times.linearize_ns);
@@ -433,9 +446,11 @@ pub fn run(
             });
         }
         let laps = plant.laps_completed().max(0) as u32;
-        if laps > laps_seen {
-            laps_seen = laps;
-            result.lap_times_s.push(plant.time_s() - lap_start);
+        if laps > crossings {
+            crossings = laps;
+            if lap_start.is_finite() {
+                result.lap_times_s.push(plant.time_s() - lap_start);
+            }
             lap_start = plant.time_s();
         }
         match plant.status() {
@@ -453,7 +468,7 @@ pub fn run(
                 break;
             }
         }
-        if laps_seen >= spec.laps {
+        if result.lap_times_s.len() >= spec.laps as usize {
             break;
         }
         if step + 1 == max_steps {

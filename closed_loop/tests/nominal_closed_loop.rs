@@ -74,3 +74,34 @@ fn bad_controller_names_and_specs_are_clear_errors() {
         .to_string();
     assert!(e.contains("whole milliseconds"), "{e}");
 }
+
+#[test]
+fn backends_are_chosen_by_name_and_both_plan_the_same_first_move() {
+    use closed_loop::BackendKind;
+    let e = "osqp".parse::<BackendKind>().unwrap_err().to_string();
+    assert!(
+        e.contains("osqp") && e.contains("condensed-ipm") && e.contains("clarabel"),
+        "{e}"
+    );
+    let vehicle = VehicleConfig::builtin();
+    let tires = TireSets::builtin();
+    let file = ReferenceFile::builtin();
+    let mut plans = Vec::new();
+    for backend in [BackendKind::CondensedIpm, BackendKind::Clarabel] {
+        let mut spec = ControllerSpec::new(ControllerKind::Nominal);
+        spec.backend = backend;
+        let reference = file
+            .reference("builtin", spec.mpc.planning_margin_m)
+            .unwrap();
+        let mut p = controllers::build(&spec, &vehicle, &tires, &reference).unwrap();
+        let mut x = reference.at(80.0).x;
+        x[model::vehicle::ix::T] = 80.0;
+        plans.push(p.prime(&x, 50).clone());
+    }
+    let (a, b) = (&plans[0], &plans[1]);
+    assert!(a.status.is_fresh() && b.status.is_fresh());
+    for k in 0..a.u.len() {
+        assert!((a.u[k][0] - b.u[k][0]).abs() < 1e-3, "node {k} steering");
+        assert!((a.u[k][1] - b.u[k][1]).abs() < 5.0, "node {k} rear torque");
+    }
+}

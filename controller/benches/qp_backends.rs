@@ -1,94 +1,33 @@
-//! Solve times of the QP backends on real MPC QPs at N = 32, M = 0, 1, 10, 100 particles.
+//! Solve times of the QP backends on real MPC QPs at N = 32, M = 0, 1, 10, 100 particles, and
+//! the nominal real-time tick on the condensed backend.
 //!
-//! `cargo bench -p controller --bench qp_backends` (add `-- --quick` for fewer solves).
+//! `cargo bench -p controller --bench qp_backends` (`-- --quick` for fewer solves, `-- --ticks`
+//! for the nominal tick only).
 //!
-//! The QPs are those of a risk-averse real-time iteration (driven by the condensed backend)
-//! along the shipped racing line, with the car pushed laterally on a slow sine, and particles
-//! under the paper's sample tire parameters (cycled and perturbed for M > 10) with a simple
-//! constant feedback gain on `e` and `Δφ` (so the particle blocks `Bn`, `Dn` are nonzero, as
-//! with the LQR gains). Each backend solves the whole sequence several times; the table gives
-//! p50 / p99 / max wall time per solve on one core, and the mean iteration count.
+//! The QPs are those of a risk-averse real-time iteration along the shipped racing line
+//! (`tests/real_qps`): the car advances 0.5 m per tick, pushed laterally on a slow sine, the
+//! particles under the paper's sample tire parameters (cycled and perturbed beyond ten) with a
+//! constant feedback gain, so their `Bn`, `Dn` blocks are nonzero as with the LQR gains. Each
+//! backend solves the sequence in order (as the loop would, so the warm start sees the
+//! previous QP), several times over; the table gives p50 / p99 / max wall time per solve on one
+//! core, the mean iterations, and the worst scale-aware KKT residual.
 //!
-//! It also prints the condensed backend's flop count per solve (condensing + per-iteration
-//! normal matrix and factorization, from the dimensions) against its measured time.
+//! For the condensed backend it also prints the stage split and the flop count per solve
+//! (condensing + per-iteration normal matrix, factorization and row passes, from the
+//! dimensions) against the measured time.
+
+#[path = "../tests/real_qps/mod.rs"]
+mod real_qps;
 
 use std::time::Instant;
 
-use controller::ocp::{Gain, Iterate, Ocp, Scaling};
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
 use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
 use controller::qp::{MpcQp, QpBackend, QpDims, QpSolution, kkt};
-use controller::reference::ReferenceFile;
 use controller::rti::Rti;
-use controller::settings::MpcSettings;
 use controller::sqp::SqpSettings;
 use model::vehicle::ix;
-use model::{NU, NX, TireParams, TireSets, VehicleConfig};
-
-/// `m` particle parameter sets: the paper's ten, then perturbed copies.
-fn particles(m: usize) -> Vec<TireParams> {
-    let mpc = TireSets::builtin().mpc;
-    (0..m)
-        .map(|i| {
-            let t = mpc[i % mpc.len()];
-            let f = 1.0 + 0.02 * ((i / mpc.len()) as f64) * if i % 2 == 0 { 1.0 } else { -1.0 };
-            TireParams::new(t.mu_f * f, t.mu_r * f, t.c_f, t.c_r)
-        })
-        .collect()
-}
-
-/// The QPs of `ticks` real-time iterations with `m` particles.
-fn real_qps(m: usize, ticks: usize) -> Vec<MpcQp> {
-    let veh = VehicleConfig::builtin();
-    let settings = MpcSettings::default();
-    let mut theta = vec![TireSets::builtin().nominal];
-    theta.extend(particles(m));
-    let mut ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        theta,
-        settings.ocp(),
-        Scaling::default(),
-    )
-    .expect("ocp");
-    let mut gain = Gain::zeros();
-    gain[(0, ix::E)] = 0.05;
-    gain[(0, ix::D_PHI)] = 0.5;
-    for i in 1..=m {
-        for k in 0..=settings.horizon {
-            ocp.set_gain(i, k, &gain);
-        }
-    }
-    let reference = ReferenceFile::builtin()
-        .reference("builtin", settings.planning_margin_m)
-        .expect("reference");
-    let mut lin = ocp.clone();
-    let d = *ocp.dims();
-    let mut rti: Rti<CondensedIpm> = Rti::new(
-        ocp,
-        reference.clone(),
-        &CondensedIpmSettings::default(),
-        SqpSettings::default(),
-    )
-    .expect("rti");
-    let mut it = Iterate::new(&d);
-    let mut out = Vec::with_capacity(ticks);
-    let mut s = 40.0;
-    for tick in 0..ticks + 5 {
-        let mut x = reference.at(s).x;
-        x[ix::T] = s;
-        x[ix::E] += 0.5 * (tick as f64 * 0.2).sin();
-        rti.tick(&x);
-        s += 0.5;
-        if tick >= 5 {
-            it.copy_from(rti.iterate());
-            let mut qp = MpcQp::new(d).expect("qp");
-            lin.linearize(&it, &reference, &mut qp);
-            out.push(qp);
-        }
-    }
-    out
-}
+use model::{NU, NX};
 
 struct Stats {
     p50: f64,
@@ -99,11 +38,22 @@ struct Stats {
     worst_kkt: f64,
 }
 
-/// Time `repeats` passes of `backend` over `qps` (in order, as the real-time loop would).
-fn run<B: QpBackend>(backend: &mut B, qps: &[MpcQp], repeats: usize) -> Stats {
+fn percentiles(mut times: Vec<f64>) -> (f64, f64, f64) {
+    times.sort_by(f64::total_cmp);
+    let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+    (q(0.5), q(0.99), times[times.len() - 1])
+}
+
+/// Time `repeats` in-order passes of `backend` over `qps` [ms per solve].
+fn run<B: QpBackend>(
+    backend: &mut B,
+    qps: &[MpcQp],
+    repeats: usize,
+    mut after: impl FnMut(&B),
+) -> Stats {
     let d = qps[0].dims;
     let mut sol = QpSolution::new(&d);
-    backend.solve(&qps[0], &mut sol); // warm caches
+    backend.solve(&qps[0], &mut sol); // warm the caches
     let mut times = Vec::with_capacity(qps.len() * repeats);
     let (mut iters, mut unusable, mut worst_kkt) = (0u64, 0, 0f64);
     for _ in 0..repeats {
@@ -111,6 +61,7 @@ fn run<B: QpBackend>(backend: &mut B, qps: &[MpcQp], repeats: usize) -> Stats {
             let t = Instant::now();
             let status = backend.solve(qp, &mut sol);
             times.push(t.elapsed().as_secs_f64() * 1e3);
+            after(backend);
             iters += u64::from(sol.iterations);
             if status.is_usable() {
                 worst_kkt = worst_kkt.max(kkt::relative_residuals(qp, &sol).max());
@@ -119,85 +70,139 @@ fn run<B: QpBackend>(backend: &mut B, qps: &[MpcQp], repeats: usize) -> Stats {
             }
         }
     }
-    times.sort_by(f64::total_cmp);
-    let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+    let n = times.len() as f64;
+    let (p50, p99, max) = percentiles(times);
     Stats {
-        p50: q(0.5),
-        p99: q(0.99),
-        max: times[times.len() - 1],
-        iterations: iters as f64 / times.len() as f64,
+        p50,
+        p99,
+        max,
+        iterations: iters as f64 / n,
         unusable,
         worst_kkt,
     }
 }
 
-/// Flops of one condensed solve: `(condensing, per iteration)` (multiply–add = 2 flops),
-/// counting only the dense kernels, with the staircase savings.
+/// Flops of one condensed solve: `(condensing, per iteration)`, a multiply–add counted as 2,
+/// with the staircase savings (only the dense kernels and the row passes).
 fn flops(d: &QpDims) -> (f64, f64) {
     let (n, m, nr) = (d.horizon as f64, d.particles as f64, d.node_rows as f64);
     let (nx, nu) = (NX as f64, NU as f64);
-    // Σ_k (3k)^p for the staircase sums
-    let s1: f64 = (1..=d.horizon).map(|k| nu * k as f64).sum();
-    let s2: f64 = (1..=d.horizon).map(|k| (nu * k as f64).powi(2)).sum();
+    let s1: f64 = (1..=d.horizon).map(|k| nu * k as f64).sum(); // Σ_k 3k
+    let s2: f64 = (1..=d.horizon).map(|k| (nu * k as f64).powi(2)).sum(); // Σ_k (3k)²
     // S_{k+1}ᵀ = S_kᵀPᵀ (+ S̄_kᵀQ'ᵀ for a particle), then the chain's staircase Gram
-    // Σ_k 8 · (3k)² / 2 multiply–adds
+    // Σ_k 8·(3k)²/2 multiply–adds
     let chain = |products: f64| 2.0 * nx * nx * s1 * products + nx * s2;
     let condensing = chain(1.0) + m * chain(2.0);
     let nz = nu * n + if d.particles > 0 { 1.0 } else { 0.0 };
-    let gram = (nr + m) * s2 + m * nz * nz; // CVaR/node rows + the v_i columns (lower half)
+    let gram = (nr + m) * s2 + m * nz * nz; // node and CVaR rows, the v_i columns (lower half)
     let cholesky = nz * nz * nz / 3.0;
-    let passes = 8.0 * 2.0 * (nr + m) * s1; // ~8 staircase passes (G, Gᵀ) per iteration
+    let passes = 8.0 * 2.0 * (nr + m) * s1; // ≈ 8 passes over the rows (G, Gᵀ) per iteration
     (condensing, gram + cholesky + passes)
+}
+
+/// The nominal real-time tick (linearize, solve, line search) on the condensed backend.
+fn nominal_ticks(ticks: usize) {
+    let (ocp, reference) = real_qps::ocp(0, false);
+    let mut rti: Rti<CondensedIpm> = Rti::new(
+        ocp,
+        reference.clone(),
+        &CondensedIpmSettings::default(),
+        SqpSettings::default(),
+    )
+    .expect("rti");
+    let mut s = 10.0;
+    let state = |s: f64| {
+        let mut x = reference.at(s).x;
+        x[ix::T] = s;
+        x
+    };
+    for _ in 0..50 {
+        rti.tick(&state(s));
+        s += 0.25;
+    }
+    let (mut total, mut solve, mut iters) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..ticks {
+        let p = rti.tick(&state(s));
+        total.push(p.tick_ns as f64 * 1e-6);
+        solve.push(p.times.solve_ns as f64 * 1e-6);
+        iters.push(f64::from(p.qp_iterations));
+        s += 0.25; // 25 m/s at 100 Hz
+    }
+    let (t50, t99, tmax) = percentiles(total);
+    let (q50, q99, qmax) = percentiles(solve);
+    let (i50, i99, imax) = percentiles(iters);
+    println!(
+        "nominal RTI tick on the condensed backend ({ticks} ticks): tick p50 {t50:.3} p99 {t99:.3} \
+         max {tmax:.3} ms; of which QP p50 {q50:.3} p99 {q99:.3} max {qmax:.3} ms \
+         (QP iterations p50 {i50} p99 {i99} max {imax})"
+    );
 }
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    if std::env::args().any(|a| a == "--ticks") {
+        nominal_ticks(2000);
+        return;
+    }
     let ticks = if quick { 20 } else { 60 };
     println!(
-        "{:>4} {:>14} {:>8} {:>8} {:>8} {:>6} {:>9} {:>9}",
+        "{:>4} {:>15} {:>9} {:>9} {:>9} {:>6} {:>8} {:>9}",
         "M", "backend", "p50 ms", "p99 ms", "max ms", "iter", "unusable", "worst kkt"
     );
     for m in [0, 1, 10, 100] {
-        let qps = real_qps(m, if m == 100 { ticks / 2 } else { ticks });
+        let qps = real_qps::sequence(m, if m == 100 { ticks / 2 } else { ticks }, true);
         let d = qps[0].dims;
         let row = |name: &str, s: &Stats| {
             println!(
-                "{m:>4} {name:>14} {:>8.3} {:>8.3} {:>8.3} {:>6.1} {:>9} {:>9.1e}",
+                "{m:>4} {name:>15} {:>9.3} {:>9.3} {:>9.3} {:>6.1} {:>8} {:>9.1e}",
                 s.p50, s.p99, s.max, s.iterations, s.unusable, s.worst_kkt
             );
         };
         let repeats = if quick {
             2
         } else if m == 100 {
-            5
+            6
         } else {
             20
         };
-        let mut cold = CondensedIpm::setup(&d, &CondensedIpmSettings::default()).unwrap();
-        let s_cold = run(&mut cold, &qps, repeats);
-        row("condensed", &s_cold);
-        let warm_settings = CondensedIpmSettings {
-            warm_start: true,
+        let mut warm = CondensedIpm::setup(&d, &CondensedIpmSettings::default()).unwrap();
+        let mut split = [0u64; 3];
+        let s_warm = run(&mut warm, &qps, repeats, |b| {
+            let t = b.times();
+            split[0] += t.condense_ns;
+            split[1] += t.ipm_ns;
+            split[2] += t.recover_ns;
+        });
+        row("condensed", &s_warm);
+        let cold_settings = CondensedIpmSettings {
+            warm_start: false,
             ..CondensedIpmSettings::default()
         };
-        let mut warm = CondensedIpm::setup(&d, &warm_settings).unwrap();
-        row("condensed-warm", &run(&mut warm, &qps, repeats));
+        let mut cold = CondensedIpm::setup(&d, &cold_settings).unwrap();
+        row("condensed-cold", &run(&mut cold, &qps, repeats, |_| {}));
         let mut cl = ClarabelBackend::setup(&d, &ClarabelSettings::default()).unwrap();
         let cl_qps = if m == 100 {
             &qps[..qps.len().min(4)]
         } else {
             &qps[..]
         };
-        row("clarabel", &run(&mut cl, cl_qps, 1));
+        row("clarabel", &run(&mut cl, cl_qps, 1, |_| {}));
+        let solves = (qps.len() * repeats) as f64;
+        let ms = |ns: u64| ns as f64 * 1e-6 / solves;
         let (fc, fi) = flops(&d);
-        let total = fc + s_cold.iterations * fi;
+        let total = fc + s_warm.iterations * fi;
         println!(
-            "{m:>4} flops: condensing {:.2} M, per iteration {:.2} M, per solve {:.1} M \
+            "{m:>4} condensed (warm) mean split: condense {:.3}, ipm {:.3}, recover {:.3} ms; \
+             flops: condensing {:.2} M, per iteration {:.2} M, per solve {:.1} M \
              → {:.1} GFLOP/s at p50",
+            ms(split[0]),
+            ms(split[1]),
+            ms(split[2]),
             fc * 1e-6,
             fi * 1e-6,
             total * 1e-6,
-            total / (s_cold.p50 * 1e-3) * 1e-9
+            total / (s_warm.p50 * 1e-3) * 1e-9
         );
     }
+    nominal_ticks(if quick { 200 } else { 2000 });
 }

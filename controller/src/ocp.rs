@@ -297,16 +297,19 @@ impl Ocp {
         self.chain_control_and_slope(it, i, k).0
     }
 
-    /// The chain's control and, per control, the slope of the saturation (1 inside the
-    /// actuator limits, 0 where the feedback law is clamped).
+    /// The chain's control and, per control, the slope of its saturation (1 well inside the
+    /// actuator limits, 0 well beyond them).
     ///
     /// The paper leaves the particles' closed-loop controls unconstrained (its Remark on
     /// closed-loop propagation) and mentions saturating them in the dynamics as the
     /// alternative. ramp saturates: unconstrained, the LQR feedback of a sliding particle asks
     /// for torques the car cannot make — a positive "front brake" torque, which the brake
     /// model would turn into a driving force, or more than the engine has — and the particle
-    /// then runs away from anything the car could do. The clamp's derivative is its exact
-    /// sub-gradient (DESIGN.md §1 allows that for non-smooth maps).
+    /// then runs away from anything the car could do.
+    /// The clamp is smoothed over a band of 1 % of each range ([`soft_clamp`]): with a hard
+    /// clamp the SQP keeps switching particles between clamped and free and the line search
+    /// stalls; the smooth one costs a bias of a quarter band (≈ 19 N m on the torques) where
+    /// the nominal sits exactly on a limit.
     pub fn chain_control_and_slope(
         &self,
         it: &Iterate,
@@ -328,10 +331,8 @@ impl Ocp {
         let (lo, hi) = (self.limits.lower(), self.limits.upper());
         let mut slope = [1.0; NU];
         for r in 0..NU {
-            if out[r] < lo[r] || out[r] > hi[r] {
-                slope[r] = 0.0;
-                out[r] = out[r].clamp(lo[r], hi[r]);
-            }
+            let band = SATURATION_BAND * (hi[r] - lo[r]);
+            (out[r], slope[r]) = soft_clamp(out[r], lo[r], hi[r], band);
         }
         (out, slope)
     }
@@ -396,11 +397,7 @@ impl Ocp {
                     }
                 }
                 let x = it.x[idx];
-                if !converged
-                    || !crate::rti::state_is_plausible(&[
-                        x[0], x[1], x[2], x[3], x[4], x[5], x[6], 0.0,
-                    ])
-                {
+                if !converged || !particle_in_model_range(&x) {
                     failed += 1;
                     break 'nodes;
                 }
@@ -555,8 +552,14 @@ impl Ocp {
             e_row.cx = VecX::zeros();
             e_row.cx[ix::E] = sx[ix::E];
             e_row.cu = VecU::zeros();
-            // Soft bounds: `e_min − s ≤ e ≤ e_max + s`, in step form around the iterate.
-            let slack = it.node_slack[self.dims.node_row(k, 0)];
+            // Soft bounds: `e_min − s ≤ e ≤ e_max + s`, in step form around the iterate. Hard
+            // bounds ignore the slack (it is not a variable of theirs).
+            let soft = self.settings.track_slack_weight > 0.0;
+            let slack = if soft {
+                it.node_slack[self.dims.node_row(k, 0)]
+            } else {
+                0.0
+            };
             e_row.lo = self.refs[k].e_min - slack - x[ix::E];
             e_row.hi = self.refs[k].e_max + slack - x[ix::E];
             e_row.soft_weight = self.settings.track_slack_weight;
@@ -840,6 +843,44 @@ impl Ocp {
             *o = y + alpha * d;
         }
     }
+}
+
+/// Whether a simulated particle is still a car the model describes: finite, moving (the
+/// model divides by `v`) and not spun (`|β|, |Δφ| < 1.5 rad`). Wheelspeed is not checked: the
+/// model's signed brake torque can drive a locked wheel backwards on low grip (its tire force
+/// is saturated then, so the chassis motion stays meaningful).
+fn particle_in_model_range(x: &[f64; NX]) -> bool {
+    x.iter().all(|v| v.is_finite())
+        && x[ix::V] >= 1.0
+        && x[ix::BETA].abs() < 1.5
+        && x[ix::D_PHI].abs() < 1.5
+        && x[ix::R].abs() < 5.0
+}
+
+/// Width of the smoothing band of the particles' control saturation, as a fraction of each
+/// actuator range.
+pub const SATURATION_BAND: f64 = 0.01;
+
+/// `u` held within `[lo, hi]`, C¹: the identity more than `band` inside the limits, the
+/// limit more than `band` beyond them, and a quadratic blend between. Returns the value and
+/// its slope.
+pub fn soft_clamp(u: f64, lo: f64, hi: f64, band: f64) -> (f64, f64) {
+    let w = band.max(f64::MIN_POSITIVE);
+    if u > hi - w {
+        if u >= hi + w {
+            return (hi, 0.0);
+        }
+        let d = u - (hi - w);
+        return (u - d * d / (4.0 * w), 1.0 - d / (2.0 * w));
+    }
+    if u < lo + w {
+        if u <= lo - w {
+            return (lo, 0.0);
+        }
+        let d = (lo + w) - u;
+        return (u + d * d / (4.0 * w), 1.0 - d / (2.0 * w));
+    }
+    (u, 1.0)
 }
 
 /// Midpoint and half-width of the lateral bounds (paper eq. 6).

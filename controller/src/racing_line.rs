@@ -33,7 +33,8 @@ pub struct RacingLineSettings {
     pub sqp: SqpSettings,
     /// Converged when, over `stall_window` iterations, the lap time changed by less than
     /// `stall_tol_s` and the largest scaled defect is below `tol_defect` (the Gauss–Newton SQP
-    /// converges only linearly on this problem: see docs/racing_line.md).
+    /// converges only linearly on this problem: see docs/racing_line.md); bounds and adhesion
+    /// must then hold to `tol_defect` as well.
     pub stall_window: usize,
     pub stall_tol_s: f64,
     pub tol_defect: f64,
@@ -239,7 +240,8 @@ pub fn solve_with(
         let old = history[slot];
         history[slot] = report.eval.cost;
         let stalled = (old - report.eval.cost).abs() < settings.stall_tol_s
-            && report.eval.max_defect < settings.tol_defect;
+            && report.eval.max_defect < settings.tol_defect
+            && report.eval.max_infeasibility < settings.tol_defect;
         if report.status == SqpStatus::Converged || report.status == SqpStatus::QpFailed || stalled
         {
             break StepReport {

@@ -1,21 +1,22 @@
-//! The condensed interior-point backend against clarabel and the backend-independent KKT check.
+//! The condensed interior-point backend against clarabel and the backend-independent KKT check:
+//! random structured QPs (every kind of row, active and inactive, infinite sides), real MPC
+//! QPs from `Ocp::linearize`, infeasible and bad data, warm starts and the kernels' instruction
+//! sets.
 
 mod qp_support;
+mod real_qps;
 
-use controller::ocp::{Iterate, Ocp, Scaling};
+use controller::ocp::Iterate;
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
-use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings, Isa};
 use controller::qp::kkt;
 use controller::qp::{
     InitialNode, MatXX, MpcQp, QpBackend, QpDims, QpSolution, QpStatus, SetupError, VecU, VecX,
 };
-use controller::reference::{Reference, ReferenceFile};
 use controller::rti::Rti;
-use controller::settings::MpcSettings;
 use controller::sqp::SqpSettings;
 use model::vehicle::ix;
-use model::{TireSets, VehicleConfig};
-use qp_support::{Shape, active_count, random_qp, rng};
+use qp_support::{Shape, active_count, max_diff, random_qp, rng};
 
 fn dims(horizon: usize, particles: usize, node_rows: usize) -> QpDims {
     QpDims {
@@ -88,23 +89,26 @@ impl Agreement {
     }
 }
 
-/// Tolerances for the agreement checks: both backends at 1e-10, so that the primal solutions
-/// are accurate to well below the 1e-6 compared (at the default 1e-8 either backend's primal
-/// error on a degenerate QP can reach a few 1e-6).
+/// Tolerances for the agreement checks: both backends at 1e-11, so that the primal solutions
+/// are accurate to well below the 1e-6 compared. At the default 1e-8 either backend's primal
+/// error on a degenerate random QP reaches a few 1e-6, and on the near-LP MPC QPs (curvature
+/// only the proximal 1e-3 in some directions) 1e-10 still left 3e-6 between them.
+const TIGHT: f64 = 1e-11;
+
 fn tight_ipm() -> CondensedIpmSettings {
     CondensedIpmSettings {
-        tol_feas: 1e-10,
-        tol_gap_abs: 1e-10,
-        tol_gap_rel: 1e-10,
+        tol_feas: TIGHT,
+        tol_gap_abs: TIGHT,
+        tol_gap_rel: TIGHT,
         ..CondensedIpmSettings::default()
     }
 }
 
 fn tight_clarabel() -> ClarabelSettings {
     ClarabelSettings {
-        tol_feas: 1e-10,
-        tol_gap_abs: 1e-10,
-        tol_gap_rel: 1e-10,
+        tol_feas: TIGHT,
+        tol_gap_abs: TIGHT,
+        tol_gap_rel: TIGHT,
         ..ClarabelSettings::default()
     }
 }
@@ -159,9 +163,11 @@ impl Pair {
         );
         let mut at = QpSolution::new(&qp.dims);
         let mut bt = QpSolution::new(&qp.dims);
+        let st = self.ours_tight.solve(qp, &mut at);
         assert!(
-            self.ours_tight.solve(qp, &mut at).is_usable(),
-            "{what}: tight"
+            st.is_usable(),
+            "{what}: tight {st:?} after {}",
+            at.iterations
         );
         assert!(
             self.theirs_tight.solve(qp, &mut bt).is_usable(),
@@ -189,7 +195,7 @@ fn random_structured_qps_match_clarabel() {
     let mut worst = Agreement::default();
     let mut iters = (0u32, 0u32);
     for m in [0, 1, 3, 10] {
-        for n in [3, 4, 7, 12, 20, 32] {
+        for n in [1, 2, 4, 7, 12, 20, 32] {
             for node_rows in [0, 2] {
                 let d = dims(n, m, node_rows);
                 let mut pair = Pair::new(&d);
@@ -433,31 +439,11 @@ fn settings_and_dimensions_are_checked_at_setup() {
     assert_eq!(ipm(&ok).name(), "condensed-ipm");
 }
 
-/// The MPC's assembler with `m` particles (the paper's sample sets, cycled).
-fn real_ocp(m: usize) -> (Ocp, Reference) {
-    let veh = VehicleConfig::builtin();
-    let settings = MpcSettings::default();
-    let sets = TireSets::builtin();
-    let mut theta = vec![sets.nominal];
-    theta.extend((0..m).map(|i| sets.mpc[i % sets.mpc.len()]));
-    let ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        theta,
-        settings.ocp(),
-        Scaling::default(),
-    )
-    .unwrap();
-    let reference = ReferenceFile::builtin()
-        .reference("builtin", settings.planning_margin_m)
-        .unwrap();
-    (ocp, reference)
-}
-
-/// Real QPs along the closed loop of the nominal RTI (driven by clarabel), linearized for
-/// `m` particles at the nominal iterates (particles start on the nominal).
+/// Real QPs along the closed loop of the nominal real-time iteration (driven by clarabel),
+/// linearized for `m` particles (starting on the nominal, with feedback gains) at its
+/// iterates.
 fn real_qps(m: usize, count: usize) -> Vec<MpcQp> {
-    let (ocp0, reference) = real_ocp(0);
+    let (ocp0, reference) = real_qps::ocp(0, false);
     let mut rti: Rti<ClarabelBackend> = Rti::new(
         ocp0,
         reference.clone(),
@@ -465,7 +451,7 @@ fn real_qps(m: usize, count: usize) -> Vec<MpcQp> {
         SqpSettings::default(),
     )
     .unwrap();
-    let (mut ocp, _) = real_ocp(m);
+    let (mut ocp, _) = real_qps::ocp(m, true);
     let d = *ocp.dims();
     let mut it = Iterate::new(&d);
     let mut out = Vec::new();
@@ -485,8 +471,6 @@ fn real_qps(m: usize, count: usize) -> Vec<MpcQp> {
                     it.x[d.node(i, k)] = nominal.x[k];
                 }
             }
-            it.xi = 0.0;
-            it.y.iter_mut().for_each(|y| *y = 0.0);
             let mut qp = MpcQp::new(d).unwrap();
             ocp.linearize(&it, &reference, &mut qp);
             out.push(qp);
@@ -503,10 +487,112 @@ fn real_mpc_qps_match_clarabel() {
         let mut pair = Pair::new(&d);
         let mut worst = Agreement::default();
         for (j, qp) in qps.iter().enumerate() {
-            let (sol, ag) = pair.compare(qp, &format!("M={m} QP {j}"), 1e-3);
+            let (sol, ag) = pair.compare(qp, &format!("M={m} QP {j}"), 1e-4);
             worst = worst.worst(ag);
             println!("M={m} QP {j}: {} iterations, {ag:?}", sol.iterations);
         }
         println!("M={m}: worst {worst:?}");
+    }
+}
+
+#[test]
+fn cold_solves_on_one_backend_match_fresh_backends() {
+    let cold = CondensedIpmSettings {
+        warm_start: false,
+        ..CondensedIpmSettings::default()
+    };
+    for m in [0, 3] {
+        let d = dims(6, m, 2);
+        let mut reused = CondensedIpm::setup(&d, &cold).unwrap();
+        for seed in 100..105 {
+            let (qp, _) = random_qp(&mut rng(seed), d, &Shape::default());
+            let mut a = QpSolution::new(&d);
+            let mut b = QpSolution::new(&d);
+            assert_eq!(reused.solve(&qp, &mut a), QpStatus::Solved);
+            let mut fresh = CondensedIpm::setup(&d, &cold).unwrap();
+            assert_eq!(fresh.solve(&qp, &mut b), QpStatus::Solved);
+            assert_eq!(a.iterations, b.iterations);
+            assert_eq!(
+                max_diff(&a, &b),
+                0.0,
+                "seed {seed}: reused differs from fresh"
+            );
+        }
+    }
+}
+
+#[test]
+fn warm_start_takes_fewer_iterations_on_a_real_time_sequence() {
+    let qps = real_qps(0, 6);
+    let d = qps[0].dims;
+    let cold_settings = CondensedIpmSettings {
+        warm_start: false,
+        ..CondensedIpmSettings::default()
+    };
+    let mut cold = CondensedIpm::setup(&d, &cold_settings).unwrap();
+    let mut warm = ipm(&d);
+    let (mut it_cold, mut it_warm) = (0, 0);
+    for (j, qp) in qps.iter().enumerate() {
+        let mut a = QpSolution::new(&d);
+        let mut b = QpSolution::new(&d);
+        assert_eq!(cold.solve(qp, &mut a), QpStatus::Solved);
+        assert_eq!(warm.solve(qp, &mut b), QpStatus::Solved, "QP {j}");
+        assert!(kkt::relative_residuals(qp, &b).max() <= 1e-6);
+        assert!((a.objective - b.objective).abs() <= 1e-7 * (1.0 + a.objective.abs()));
+        if j > 0 {
+            it_cold += a.iterations;
+            it_warm += b.iterations;
+        }
+    }
+    println!("iterations after the first: cold {it_cold}, warm {it_warm}");
+    assert!(it_warm < it_cold, "cold {it_cold}, warm {it_warm}");
+    // a QP unlike the previous one still solves from the warm start
+    let (far, _) = random_qp(&mut rng(77), d, &Shape::default());
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(warm.solve(&far, &mut sol), QpStatus::Solved);
+    assert!(kkt::relative_residuals(&far, &sol).max() <= 1e-6);
+}
+
+#[test]
+fn every_instruction_set_gives_the_same_solution() {
+    let d = dims(9, 3, 2);
+    let (qp, _) = random_qp(&mut rng(55), d, &Shape::default());
+    let mut reference: Option<QpSolution> = None;
+    for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512] {
+        let s = CondensedIpmSettings {
+            isa: Some(isa),
+            ..tight_ipm()
+        };
+        let mut b = match CondensedIpm::setup(&d, &s) {
+            Ok(b) => b,
+            Err(e) => {
+                assert!(!isa.available(), "{isa:?}: {e}");
+                continue;
+            }
+        };
+        let mut sol = QpSolution::new(&d);
+        assert_eq!(b.solve(&qp, &mut sol), QpStatus::Solved, "{isa:?}");
+        if let Some(r) = &reference {
+            let (p, risk) = primal_diff(&sol, r);
+            assert!(p <= 1e-8 && risk <= 1e-8, "{isa:?}: {p:e} {risk:e}");
+        } else {
+            reference = Some(sol);
+        }
+    }
+}
+
+#[test]
+fn unconstrained_and_all_infinite_qps_match_clarabel() {
+    let shape = Shape {
+        p_infinite: 1.0,
+        ..Shape::default()
+    };
+    for (m, node_rows) in [(0, 0), (0, 2), (2, 1)] {
+        let d = dims(5, m, node_rows);
+        let (qp, _) = random_qp(&mut rng(300 + m as u64), d, &shape);
+        let (sol, _) = Pair::new(&d).compare(&qp, &format!("all infinite M={m}"), 1e-6);
+        if m == 0 {
+            assert_eq!(active_count(&sol), 0);
+        }
     }
 }

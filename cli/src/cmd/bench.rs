@@ -1,7 +1,9 @@
 //! `ramp bench`: tick latency of a controller over a closed-loop lap, in process.
 
 use anyhow::Context;
-use closed_loop::{ControllerKind, ControllerSpec, Percentiles, RunSpec, World, controllers, run};
+use closed_loop::{
+    BackendKind, ControllerKind, ControllerSpec, Percentiles, RunSpec, World, controllers, run,
+};
 use controller::reference::ReferenceFile;
 use model::TireSets;
 use model::scenario::Scenario;
@@ -30,6 +32,9 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// QP backend: condensed-ipm (default) or clarabel.
+    #[arg(long, default_value = "condensed-ipm")]
+    pub backend: String,
     #[command(flatten)]
     pub vehicle: VehicleArg,
 }
@@ -57,10 +62,12 @@ pub struct Report {
 /// Run the benchmark and return its report.
 pub fn measure(args: &Args) -> anyhow::Result<Report> {
     let kind: ControllerKind = args.controller.parse()?;
+    let backend: BackendKind = args.backend.parse()?;
     let vehicle = args.vehicle.load()?;
     let tires = TireSets::builtin();
     let mut spec = ControllerSpec::new(kind);
     spec.samples = args.samples;
+    spec.backend = backend;
     let file = ReferenceFile::builtin();
     let reference = file.reference(
         "config/reference/racing_line.json",

@@ -15,6 +15,7 @@
 pub mod args;
 pub mod bench;
 pub mod model;
+pub mod race;
 pub mod racing_line;
 pub mod tire_curves;
 pub mod track;
@@ -35,6 +36,8 @@ pub enum Command {
     RacingLine(racing_line::Args),
     /// Tick latency of a controller over a closed-loop lap (p50/p99/max, by stage).
     Bench(bench::Args),
+    /// Closed-loop runs of a controller on a scenario in the lock-step simulator.
+    Race(race::Args),
 }
 
 impl Command {
@@ -46,6 +49,7 @@ impl Command {
             Self::Track(a) => track::run(a),
             Self::RacingLine(a) => racing_line::run(a),
             Self::Bench(a) => bench::run_cmd(a),
+            Self::Race(a) => race::run_cmd(a),
         }
     }
 }

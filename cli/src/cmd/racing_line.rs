@@ -52,8 +52,8 @@ pub fn compute(args: &Args) -> anyhow::Result<(racing_line::RacingLine, Referenc
         |i, r| {
             if verbose || i % 20 == 0 {
                 eprintln!(
-                    "  SQP {i:3}: t_N + reg {:.4} s, step {:.1e}, alpha {:.3}, max defect {:.1e}",
-                    r.eval.cost, r.step_norm, r.alpha, r.eval.max_defect
+                    "  SQP {i:3}: t_N + reg {:.4} s, step {:.1e}, alpha {:.3}, max defect {:.1e}, max infeasibility {:.1e}",
+                    r.eval.cost, r.step_norm, r.alpha, r.eval.max_defect, r.eval.max_infeasibility
                 );
             }
         },

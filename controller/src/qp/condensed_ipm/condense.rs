@@ -15,7 +15,8 @@
 //! `S_k`), so the recursion is `S_{k+1}ᵀ = S_kᵀ Pᵀ + S̄_kᵀ (Q + R P̄)ᵀ + …`, two tiled products
 //! of `3k × NX` by `NX × NX`; the state Hessian `Σ_k S_kᵀ diag(hx_k) S_k` of a chain is one
 //! staircase Gram update over its `NX·N` columns; the CVaR rows' gradients are the `e` columns.
-//! Per chain that is about `NX²·9N²` flops for the recursion and `NX·3N³` for the Gram.
+//! Per chain that is about `3·NX²·N²` flops per product of the recursion (one for the nominal
+//! chain, two for a particle) and `NX·3N³` for the Gram: 1.0–1.2 Mflop at N = 32.
 
 use model::{NU, NX};
 
@@ -38,6 +39,8 @@ pub fn condense_in_place(ws: &mut IpmWorkspace, qp: &MpcQp) -> Result<(), Singul
         particle_chain(ws, qp, i)?;
     }
     controls_and_risk(ws, qp);
+    // full storage: `H w` by columns, and the normal matrix copies it whole anyway
+    kernels::symmetrize(&mut ws.h, l.ld, l.nz);
     sides(ws, qp);
     Ok(())
 }

@@ -9,13 +9,24 @@
 //! solves it several times with that factor: the affine-scaling (predictor) direction, the
 //! combined direction with Mehrotra's centering `σ = (μ_aff / μ)³` and second-order term
 //! `Δs_aff ∘ Δz_aff`, then up to `centrality_correctors` Gondzio correctors, each kept only
-//! if it lengthens the step. One step length for primal and dual, a fraction
-//! `η = max(step_fraction, 1 − μ)` of the way to the boundary (with a fixed `η` the gap could
-//! shrink by at most `1/(1 − η)` per iteration at the end).
+//! if it lengthens the step (on the tests' random QPs they save ~10% of the iterations at the
+//! cost of one solve each). One step length for primal and dual, a fraction
+//! `η = clamp(1 − μ, step_fraction, 0.999)` of the way to the boundary: with a fixed `η` the
+//! gap could shrink by at most `1/(1 − η)` per iteration at the end; much closer to 1 the last
+//! slacks fall to `~1e-16` and the normal equations lose the last digits.
+//!
+//! # Accuracy
+//! The normal equations' rounding error grows like `eps·max(z/s)`, which reaches `1e13` as the
+//! gap closes; the first block row of the Newton system then goes wrong by that much, straight
+//! into the next dual residual. When any `z/s > 1e6` the final direction of an iteration is
+//! repaired (see [`repair`]): simple bounds absorb their variable's residual exactly, iterative
+//! refinement takes the rest. The CVaR sum row enters by Sherman–Morrison after the other
+//! eliminations (`normal`), so its weight never multiplies into the others.
 //!
 //! # Work per iteration
 //! The factorization dominates; each solve costs two passes over the row matrix (`Gᵀq` for the
-//! right-hand side, `GΔw` for `Δs`). `G w` is carried along (`G w ← G w + α(−r_p − Δs)`, exact
+//! right-hand side, `GΔw` for `Δs`), and the side loops divide once per side (`1/s`, `1/z`
+//! at the start of the iteration). `G w` is carried along (`G w ← G w + α(−r_p − Δs)`, exact
 //! since every direction satisfies `G Δw + Δs = −r_p`) and recomputed from scratch before
 //! convergence is accepted; the pass for `Gᵀz` is fused with the predictor's `Gᵀq`.
 //!
@@ -37,10 +48,12 @@
 //! * Dual infeasible (unbounded): `‖w‖∞` beyond `1e10` along a direction `ŵ = w/‖w‖∞` with
 //!   `H ŵ ≈ 0`, `fᵀŵ < 0` and `G ŵ ≤ 0` (to `tol_infeas`).
 //! * Numerical error: a non-finite iterate, or a normal matrix that stays indefinite after the
-//!   regularization retries, or a collapsed step with none of the above.
+//!   regularization retries, or a collapsed step with none of the above. If an earlier
+//!   iterate met the reduced tolerances, that one is returned instead, as AlmostSolved (also
+//!   when the iteration limit is reached).
 
 use super::CondensedIpmSettings;
-use super::kernels::{self, symv_lower};
+use super::kernels;
 use super::normal;
 use super::rows::Rows;
 use super::workspace::{Direction, IpmWorkspace};
@@ -102,10 +115,11 @@ fn amax(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |m, x| m.max(x.abs()))
 }
 
-/// `out = H w` over all of `w` (the `(Δy, Δσ, t)` Hessian is diagonal).
+/// `out = H w` over all of `w` (the `(Δy, Δσ, t)` Hessian is diagonal; `ws.h` is stored
+/// full).
 fn hessian_times(ws: &IpmWorkspace, w: &[f64], out: &mut [f64]) {
     let l = &ws.layout;
-    symv_lower(&ws.h, l.ld, l.nz, w, out);
+    kernels::gemv(ws.isa, &ws.h, l.ld, l.nz, w, out);
     if l.m > 0 {
         for i in 1..=l.m {
             out[l.y(i)] = ws.h_y * w[l.y(i)];
@@ -132,7 +146,11 @@ fn measure(ws: &mut IpmWorkspace) -> Measure {
         hn = hn.max(ws.h_side[s].abs());
         gn = gn.max(ws.g_w[s].abs());
         gap += on * ws.it.s[s] * ws.it.z[s];
-        let d = on * ws.it.z[s] / ws.it.s[s];
+        // one division per side and iteration; everything else multiplies
+        let inv_s = 1.0 / ws.it.s[s];
+        ws.inv_s[s] = inv_s;
+        ws.inv_z[s] = if on > 0.0 { 1.0 / ws.it.z[s] } else { 0.0 };
+        let d = on * ws.it.z[s] * inv_s;
         ws.d[s] = d;
         dmax = dmax.max(d);
         // the predictor's r_c = s∘z: q = r_c/s − d r_p
@@ -228,7 +246,7 @@ fn newton(ws: &mut IpmWorkspace, dir: &mut Direction, residuals: bool, rhs_ready
     let mut rhs = std::mem::take(&mut ws.rhs);
     if !rhs_ready {
         for s in 0..l.sides {
-            ws.q[s] = ws.on[s] * ws.r_c[s] / ws.it.s[s] - res * ws.d[s] * ws.r_p[s];
+            ws.q[s] = ws.on[s] * ws.r_c[s] * ws.inv_s[s] - res * ws.d[s] * ws.r_p[s];
         }
         rows!(ws).apply_t(&ws.q, &mut ws.t_col, &mut rhs);
         for (x, rd) in rhs.iter_mut().zip(&ws.r_d) {
@@ -243,7 +261,7 @@ fn newton(ws: &mut IpmWorkspace, dir: &mut Direction, residuals: bool, rhs_ready
         let on = ws.on[s];
         let ds = on * (-res * ws.r_p[s] - ws.q[s]);
         dir.s[s] = ds;
-        dir.z[s] = on * (-ws.r_c[s] - ws.it.z[s] * ds) / ws.it.s[s];
+        dir.z[s] = on * (-ws.r_c[s] - ws.it.z[s] * ds) * ws.inv_s[s];
     }
 }
 
@@ -270,17 +288,19 @@ fn repair(ws: &mut IpmWorkspace, dir: &mut Direction, refine: u32, tol: f64) {
             *ei = -rd - hi - *ei;
         }
         absorb_into_bounds(ws, &mut e, &mut dir.z);
-        if !(amax(&e) > tol) || step == refine {
+        // (NaN counts as done: the next measure reports it)
+        if amax(&e).partial_cmp(&tol) != Some(std::cmp::Ordering::Greater) || step == refine {
             break;
         }
         normal::solve(ws, &mut e);
+        ws.stats.refinements += 1;
         kernels::axpy(ws.isa, 1.0, &e, &mut dir.w);
         rows!(ws).apply(&e, &mut ws.t_col, &mut ws.q);
         for s in 0..l.sides {
             // δs = −G δw, δz = −S⁻¹ Z δs
             let ds = -ws.on[s] * ws.q[s];
             dir.s[s] += ds;
-            dir.z[s] -= ws.it.z[s] * ds / ws.it.s[s];
+            dir.z[s] -= ws.it.z[s] * ds * ws.inv_s[s];
         }
     }
     ws.e = e;
@@ -317,24 +337,34 @@ fn absorb_into_bounds(ws: &IpmWorkspace, e: &mut [f64], dz: &mut [f64]) {
     }
 }
 
-/// Largest `α ≤ 1` keeping `x + α dx ≥ 0` on the finite sides.
-fn max_step(x: &[f64], dx: &[f64], on: &[f64]) -> f64 {
-    let mut a = 1f64;
-    for ((xi, di), m) in x.iter().zip(dx).zip(on) {
-        // masked sides have dx = 0
-        if *di < 0.0 && *m > 0.0 {
-            a = a.min(-xi / di);
+/// `max(0, max_i −dx_i · inv_i)`: the inverse of the longest step keeping `x + α dx ≥ 0`,
+/// with `inv = 1/x` (zero on masked sides, whose `dx` is zero anyway). Four lanes, no branch.
+fn inverse_step(dx: &[f64], inv: &[f64]) -> f64 {
+    let mut m = [0f64; 4];
+    let (cd, ci) = (dx.chunks_exact(4), inv.chunks_exact(4));
+    let (rd, ri) = (cd.remainder(), ci.remainder());
+    for (d, i) in cd.zip(ci) {
+        for j in 0..4 {
+            m[j] = m[j].max(-d[j] * i[j]);
         }
     }
-    a
+    for (d, i) in rd.iter().zip(ri) {
+        m[0] = m[0].max(-d * i);
+    }
+    m[0].max(m[1]).max(m[2].max(m[3]))
 }
 
+/// Largest `α ≤ 1` keeping `s + αΔs ≥ 0` and `z + αΔz ≥ 0`.
 fn step_length(ws: &IpmWorkspace, dir: &Direction) -> f64 {
-    max_step(&ws.it.s, &dir.s, &ws.on).min(max_step(&ws.it.z, &dir.z, &ws.on))
+    let m = inverse_step(&dir.s, &ws.inv_s).max(inverse_step(&dir.z, &ws.inv_z));
+    1.0 / m.max(1.0)
 }
 
 /// Largest `d = z/s` up to which the normal equations are solved without [`repair`].
 const STIFF: f64 = 1e6;
+/// Largest step fraction: closer to 1, the last steps put slacks at `~1e-16` and the normal
+/// equations lose the last digits (measured on the random QPs of the tests at `1e-10`).
+const ETA_MAX: f64 = 0.999;
 
 /// Gondzio's multiple centrality correctors: while they lengthen the step, add to `dir` the
 /// solution of `H Δ + GᵀΔz = 0`, `G Δ + Δs = 0`, `Z Δs + S Δz = t`, where `t` moves the
@@ -383,6 +413,7 @@ fn centrality_correctors(
         }
         std::mem::swap(dir, trial);
         alpha = a_new;
+        ws.stats.correctors += 1;
     }
     alpha
 }
@@ -432,10 +463,18 @@ fn shift_positive(x: &mut [f64], on: &[f64]) {
     }
 }
 
-/// Warm start from the previous solve: `w = 0` (a real-time iteration's next QP is in the
-/// step from the new iterate, which the previous step has just moved to), the previous slacks
-/// and duals each raised to at least `floor`. Returns false when there is nothing to start
-/// from.
+/// Warm start: `w = 0` (a real-time iteration's next QP is in the step from the iterate the
+/// previous step has just moved to), `s = max(h, floor)` — exactly feasible for `w = 0` on
+/// every side with a margin above the floor — and the previous solve's duals, raised so that
+/// every product `s·z ≥ floor`: `z = max(z_prev, floor/s)`. Returns false when there is
+/// nothing to start from.
+///
+/// Measured on real MPC QP sequences (`benches/qp_backends.rs`, N = 32), iterations per
+/// solve cold → warm: 10.9 → 4.7 (M = 0), 16.7 → 8.4 (M = 10), 34.5 → 18.5 (M = 100).
+/// Alternatives tried: the previous slacks instead of the margins (6.5, 9.4, 25.4 iterations);
+/// the margins with `z = max(z_prev, floor)` (4.3, 9.8, 22.6, and 14 instead of 12 at the
+/// 99th percentile of the nominal real-time tick); floors `3e-3` and `1e-1` (4.4, 8.6, 19.9 and
+/// 6.1, 8.6, 18.3).
 fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
     if !ws.prev_valid {
         return false;
@@ -444,8 +483,10 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
     ws.it.w.fill(0.0);
     for s in 0..ws.layout.sides {
         let on = ws.on[s];
-        ws.it.s[s] = on * ws.prev.s[s].max(floor) + (1.0 - on);
-        ws.it.z[s] = on * ws.prev.z[s].max(floor);
+        let sv = ws.h_side[s].max(floor);
+        ws.it.s[s] = on * sv + (1.0 - on);
+        // every product s·z at least `floor`: centred at μ ≈ floor on the inactive sides
+        ws.it.z[s] = on * ws.prev_z[s].max(floor / sv);
     }
     exact_gw(ws);
     true
@@ -453,6 +494,7 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
 
 /// Run the method on the condensed QP in `ws`; returns the outcome and the iterations taken.
 pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) {
+    ws.stats = Default::default();
     let started = (set.warm_start && warm_start(ws, set)) || cold_start(ws, set);
     if !started {
         return (Outcome::NumericalError, 0);
@@ -470,6 +512,8 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
     let mut iter = 0;
     // whether `ws.g_w` was computed from scratch for the current iterate
     let mut exact = true;
+    // whether `ws.best` holds an iterate that met the reduced tolerances
+    let mut best = false;
     let outcome = loop {
         let mut m = measure(ws);
         if converged(&m) && !exact {
@@ -481,6 +525,13 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
         }
         if converged(&m) {
             break Outcome::Solved;
+        }
+        if reduced(&m) {
+            // usable already: keep it in case the last digits go wrong
+            ws.best.w.copy_from_slice(&ws.it.w);
+            ws.best.s.copy_from_slice(&ws.it.s);
+            ws.best.z.copy_from_slice(&ws.it.z);
+            best = true;
         }
         if m.pres > set.tol_feas && primal_infeasible(ws, set.tol_infeas) {
             break Outcome::PrimalInfeasible;
@@ -533,6 +584,7 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
             set.centrality_correctors,
         );
         if ws.stiff {
+            ws.stats.stiff_iterations += 1;
             repair(
                 ws,
                 &mut dir,
@@ -542,7 +594,7 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
             alpha = step_length(ws, &dir);
         }
         // towards 1 as μ → 0: with a fixed η the gap can only shrink by 1/(1 − η) per step
-        let eta = set.step_fraction.max(1.0 - m.mu);
+        let eta = set.step_fraction.max((1.0 - m.mu).min(ETA_MAX));
         let alpha = (eta * alpha).min(1.0);
         kernels::axpy(ws.isa, alpha, &dir.w, &mut ws.it.w);
         kernels::axpy(ws.isa, alpha, &dir.s, &mut ws.it.s);
@@ -568,11 +620,16 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
     };
     ws.aff = aff;
     ws.dir = dir;
-    if matches!(outcome, Outcome::Solved | Outcome::AlmostSolved) {
-        ws.prev.w.copy_from_slice(&ws.it.w);
-        ws.prev.s.copy_from_slice(&ws.it.s);
-        ws.prev.z.copy_from_slice(&ws.it.z);
-        ws.prev_valid = true;
+    let outcome = match outcome {
+        Outcome::MaxIterations | Outcome::NumericalError if best => {
+            std::mem::swap(&mut ws.it, &mut ws.best);
+            Outcome::AlmostSolved
+        }
+        o => o,
+    };
+    ws.prev_valid = matches!(outcome, Outcome::Solved | Outcome::AlmostSolved);
+    if ws.prev_valid {
+        ws.prev_z.copy_from_slice(&ws.it.z);
     }
     (outcome, iter)
 }

@@ -19,6 +19,8 @@
 pub const MR: usize = 8;
 /// Columns of an output tile.
 pub const NR: usize = 4;
+/// Columns of an AVX-512 output tile.
+pub const NR_WIDE: usize = 8;
 
 /// Instruction set of the kernels, chosen once by [`Isa::detect`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,6 +29,9 @@ pub enum Isa {
     Portable,
     /// x86-64 AVX2 + FMA (only ever detected on x86-64).
     Avx2Fma,
+    /// x86-64 AVX-512F: the products use `8 × 8` tiles in eight 512-bit registers; the other
+    /// kernels run as with [`Isa::Avx2Fma`].
+    Avx512,
 }
 
 impl Isa {
@@ -34,9 +39,30 @@ impl Isa {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            return Isa::Avx2Fma;
+            return if std::is_x86_feature_detected!("avx512f") {
+                Isa::Avx512
+            } else {
+                Isa::Avx2Fma
+            };
         }
         Isa::Portable
+    }
+
+    /// Whether this CPU can run it.
+    pub fn available(self) -> bool {
+        match (self, Isa::detect()) {
+            (Isa::Portable, _) => true,
+            (Isa::Avx2Fma, d) => d != Isa::Portable,
+            (Isa::Avx512, d) => d == Isa::Avx512,
+        }
+    }
+
+    /// Columns of this ISA's product tiles (and of the Cholesky panels).
+    pub fn nr(self) -> usize {
+        match self {
+            Isa::Avx512 => NR_WIDE,
+            _ => NR,
+        }
     }
 }
 
@@ -72,12 +98,12 @@ impl Madd for Fused {
     }
 }
 
-type Tile = [[f64; MR]; NR];
+type Tile<const N: usize> = [[f64; MR]; N];
 
 /// `Σ_{r ∈ r0..r1} (w_r·A[ai.., r]) ⊗ B[bi.., r]` as an `MR × NR` tile (`w_r = 1` unless
 /// `WEIGHTED`). `A`, `B` column-major with leading dimensions `lda`, `ldb`.
 #[inline(always)]
-fn tile<F: Madd, const WEIGHTED: bool>(
+fn tile<F: Madd, const WEIGHTED: bool, const N: usize>(
     a: &[f64],
     lda: usize,
     ai: usize,
@@ -87,24 +113,36 @@ fn tile<F: Madd, const WEIGHTED: bool>(
     w: &[f64],
     r0: usize,
     r1: usize,
-) -> Tile {
-    let mut acc = [[0.0; MR]; NR];
+) -> Tile<N> {
+    let mut acc = [[0.0; MR]; N];
     if r1 <= r0 {
         return acc;
     }
-    let cols_a = a[r0 * lda + ai..].chunks(lda).take(r1 - r0);
-    let cols_b = b[r0 * ldb + bi..].chunks(ldb);
-    for (r, (ca, cb)) in cols_a.zip(cols_b).enumerate() {
-        let ar: &[f64; MR] = ca[..MR].try_into().expect("MR rows");
-        let br: &[f64; NR] = cb[..NR].try_into().expect("NR rows");
+    // Bounds once per tile, not per product: the inner loop is the hot spot of the solver.
+    assert!(
+        (r1 - 1) * lda + ai + MR <= a.len()
+            && (r1 - 1) * ldb + bi + N <= b.len()
+            && (!WEIGHTED || r1 <= w.len()),
+        "tile outside its buffers"
+    );
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    for r in r0..r1 {
+        // SAFETY: `r < r1`, so both reads lie inside the buffers (asserted above), and `f64`
+        // arrays have the alignment of `f64`.
+        let (ar, br) = unsafe {
+            (
+                &*(pa.add(r * lda + ai) as *const [f64; MR]),
+                &*(pb.add(r * ldb + bi) as *const [f64; N]),
+            )
+        };
         let mut av = *ar;
         if WEIGHTED {
-            let wr = w[r0 + r];
+            let wr = w[r];
             for x in &mut av {
                 *x *= wr;
             }
         }
-        for j in 0..NR {
+        for j in 0..N {
             let bj = br[j];
             for i in 0..MR {
                 acc[j][i] = F::madd(av[i], bj, acc[j][i]);
@@ -116,7 +154,15 @@ fn tile<F: Madd, const WEIGHTED: bool>(
 
 /// `C[ci.., cj..] (+)= alpha · tile`.
 #[inline(always)]
-fn store(c: &mut [f64], ldc: usize, ci: usize, cj: usize, t: &Tile, alpha: f64, accumulate: bool) {
+fn store<const N: usize>(
+    c: &mut [f64],
+    ldc: usize,
+    ci: usize,
+    cj: usize,
+    t: &Tile<N>,
+    alpha: f64,
+    accumulate: bool,
+) {
     for (j, tj) in t.iter().enumerate() {
         let col = &mut c[(cj + j) * ldc + ci..][..MR];
         for (ce, &v) in col.iter_mut().zip(tj) {
@@ -130,7 +176,7 @@ fn store(c: &mut [f64], ldc: usize, ci: usize, cj: usize, t: &Tile, alpha: f64, 
 }
 
 #[inline(always)]
-fn gemm_nt_impl<F: Madd>(
+fn gemm_nt_impl<F: Madd, const N: usize>(
     c: &mut [f64],
     ldc: usize,
     rows: usize,
@@ -143,9 +189,9 @@ fn gemm_nt_impl<F: Madd>(
     alpha: f64,
     accumulate: bool,
 ) {
-    for cj in (0..cols).step_by(NR) {
+    for cj in (0..cols).step_by(N) {
         for ci in (0..rows).step_by(MR) {
-            let t = tile::<F, false>(a, lda, ci, b, ldb, cj, &[], 0, depth);
+            let t = tile::<F, false, N>(a, lda, ci, b, ldb, cj, &[], 0, depth);
             store(c, ldc, ci, cj, &t, alpha, accumulate);
         }
     }
@@ -186,8 +232,12 @@ impl Staircase {
     }
 }
 
+/// Columns of `A` per pass of [`gram_lower`]: `KC·ld` doubles (`≈ 200 kB` at `ld = 104`) stay
+/// in the L2 cache while every tile of `C` goes over them.
+const KC: usize = 256;
+
 #[inline(always)]
-fn gram_lower_impl<F: Madd>(
+fn gram_lower_impl<F: Madd, const N: usize>(
     c: &mut [f64],
     ldc: usize,
     rows: usize,
@@ -197,18 +247,24 @@ fn gram_lower_impl<F: Madd>(
     shape: Staircase,
 ) {
     let end = shape.cols();
-    for ci in (0..rows).step_by(MR) {
-        let r0 = shape.first_col(ci);
-        for cj in (0..ci + MR).step_by(NR) {
-            let t = tile::<F, true>(a, lda, ci, a, lda, cj, w, r0, end);
-            store(c, ldc, ci, cj, &t, 1.0, true);
+    for k0 in (0..end).step_by(KC) {
+        let k1 = (k0 + KC).min(end);
+        for ci in (0..rows).step_by(MR) {
+            let r0 = shape.first_col(ci).max(k0);
+            if r0 >= k1 {
+                continue;
+            }
+            for cj in (0..ci + MR).step_by(N) {
+                let t = tile::<F, true, N>(a, lda, ci, a, lda, cj, w, r0, k1);
+                store(c, ldc, ci, cj, &t, 1.0, true);
+            }
         }
     }
 }
 
 /// `C[0..rows, 0..cols] (+)= alpha · A[0..rows, 0..depth] · B[0..cols, 0..depth]ᵀ`; overwrites
-/// unless `accumulate`. `rows` is rounded up to [`MR`] and `cols` to [`NR`]: the buffers must
-/// hold those rows and columns.
+/// unless `accumulate`. `rows` is rounded up to [`MR`] and `cols` to [`Isa::nr`]: the buffers
+/// must hold those rows and columns.
 pub fn gemm_nt(
     isa: Isa,
     c: &mut [f64],
@@ -223,14 +279,21 @@ pub fn gemm_nt(
     alpha: f64,
     accumulate: bool,
 ) {
-    let (rows, cols) = (round_up(rows, MR), round_up(cols, NR));
+    let (rows, cols) = (round_up(rows, MR), round_up(cols, isa.nr()));
     match isa {
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2Fma => {
             // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::gemm_nt(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate) }
         }
-        _ => gemm_nt_impl::<Unfused>(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::gemm_nt(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate) }
+        }
+        _ => gemm_nt_impl::<Unfused, NR>(
+            c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate,
+        ),
     }
 }
 
@@ -255,15 +318,36 @@ pub fn gram_lower(
             // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::gram_lower(c, ldc, rows, a, lda, w, shape) }
         }
-        _ => gram_lower_impl::<Unfused>(c, ldc, rows, a, lda, w, shape),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::gram_lower(c, ldc, rows, a, lda, w, shape) }
+        }
+        _ => gram_lower_impl::<Unfused, NR>(c, ldc, rows, a, lda, w, shape),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{
-        Fused, Staircase, axpy_impl, axpys_impl, dot_impl, dots_impl, gemm_nt_impl, gram_lower_impl,
+        Fused, NR, Staircase, axpy_impl, axpys_impl, cholesky_impl, cholesky_solve_impl, dot_impl,
+        dots_impl, gemm_nt_impl, gemv_impl, gram_lower_impl,
     };
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn cholesky_in_place(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
+        cholesky_impl::<Fused, NR>(k, ld, n)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn cholesky_solve(l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
+        cholesky_solve_impl::<Fused>(l, ld, n, inv, x);
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn gemv(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
+        gemv_impl::<Fused>(h, ld, n, x, y);
+    }
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -315,7 +399,7 @@ mod avx2 {
         alpha: f64,
         accumulate: bool,
     ) {
-        gemm_nt_impl::<Fused>(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate);
+        gemm_nt_impl::<Fused, NR>(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate);
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -328,31 +412,90 @@ mod avx2 {
         w: &[f64],
         shape: Staircase,
     ) {
-        gram_lower_impl::<Fused>(c, ldc, rows, a, lda, w, shape);
+        gram_lower_impl::<Fused, NR>(c, ldc, rows, a, lda, w, shape);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use super::{Fused, NR_WIDE, Staircase, cholesky_impl, gemm_nt_impl, gram_lower_impl};
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn cholesky_in_place(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
+        cholesky_impl::<Fused, NR_WIDE>(k, ld, n)
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn gemm_nt(
+        c: &mut [f64],
+        ldc: usize,
+        rows: usize,
+        cols: usize,
+        a: &[f64],
+        lda: usize,
+        b: &[f64],
+        ldb: usize,
+        depth: usize,
+        alpha: f64,
+        accumulate: bool,
+    ) {
+        gemm_nt_impl::<Fused, NR_WIDE>(
+            c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate,
+        );
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn gram_lower(
+        c: &mut [f64],
+        ldc: usize,
+        rows: usize,
+        a: &[f64],
+        lda: usize,
+        w: &[f64],
+        shape: Staircase,
+    ) {
+        gram_lower_impl::<Fused, NR_WIDE>(c, ldc, rows, a, lda, w, shape);
     }
 }
 
 /// Cholesky factorization `K = L Lᵀ` in place on the lower triangle of `K[0..n, 0..n]`
 /// (leading dimension `ld`, a multiple of [`MR`], `≥ round_up(n, MR)`); the strict upper
-/// triangle is scratch. Left-looking by panels of [`NR`] columns: each panel is first updated
+/// triangle is scratch. Left-looking by panels of [`Isa::nr`] columns: each panel is first updated
 /// by all previous columns with [`gemm_nt`], then factored.
 ///
 /// Returns the index of the first pivot that is not positive and finite.
 pub fn cholesky_in_place(isa: Isa, k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
-    debug_assert!(ld % MR == 0 && ld >= round_up(n, MR) && k.len() >= ld * ld);
-    for j0 in (0..n).step_by(NR) {
+    debug_assert!(ld.is_multiple_of(MR) && ld >= round_up(n, MR) && k.len() >= ld * ld);
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2Fma => {
+            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
+            unsafe { avx2::cholesky_in_place(k, ld, n) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::cholesky_in_place(k, ld, n) }
+        }
+        _ => cholesky_impl::<Unfused, NR>(k, ld, n),
+    }
+}
+
+#[inline(always)]
+fn cholesky_impl<F: Madd, const N: usize>(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
+    let nb = N;
+    for j0 in (0..n).step_by(nb) {
         if j0 > 0 {
-            // K[·, j0..j0+NR] −= L[·, 0..j0] · L[j0..j0+NR, 0..j0]ᵀ, rows from the tile that
+            // K[·, j0..j0+nb] −= L[·, 0..j0] · L[j0..j0+nb, 0..j0]ᵀ, rows from the tile that
             // holds row j0 (the rows above it land in the scratch upper triangle).
             let (left, right) = k.split_at_mut(j0 * ld);
             let top = j0 / MR * MR;
             let rows = round_up(n, MR) - top;
-            gemm_nt(
-                isa,
+            gemm_nt_impl::<F, N>(
                 &mut right[top..],
                 ld,
                 rows,
-                NR,
+                nb,
                 &left[top..],
                 ld,
                 &left[j0..],
@@ -362,14 +505,12 @@ pub fn cholesky_in_place(isa: Isa, k: &mut [f64], ld: usize, n: usize) -> Result
                 true,
             );
         }
-        for j in j0..(j0 + NR).min(n) {
+        for j in j0..(j0 + nb).min(n) {
             for p in j0..j {
                 let ljp = k[p * ld + j];
                 let (head, tail) = k.split_at_mut(j * ld);
                 let src = &head[p * ld + j..p * ld + n];
-                for (t, s) in tail[j..n].iter_mut().zip(src) {
-                    *t -= s * ljp;
-                }
+                axpy_impl::<F>(-ljp, src, &mut tail[j..n]);
             }
             let d = k[j * ld + j];
             if !(d > 0.0 && d.is_finite()) {
@@ -386,27 +527,120 @@ pub fn cholesky_in_place(isa: Isa, k: &mut [f64], ld: usize, n: usize) -> Result
     Ok(())
 }
 
-/// Solve `L Lᵀ x = b` in place (`x` holds `b` on entry), `L` from [`cholesky_in_place`].
-pub fn cholesky_solve(l: &[f64], ld: usize, n: usize, x: &mut [f64]) {
-    // L y = b, by columns
-    for j in 0..n {
-        let yj = x[j] / l[j * ld + j];
-        x[j] = yj;
-        let col = &l[j * ld + j + 1..j * ld + n];
-        for (xi, li) in x[j + 1..n].iter_mut().zip(col) {
-            *xi -= li * yj;
+/// Inverses of the `4 × 4` diagonal blocks of the factor `L[0..n, 0..n]` into `inv`
+/// (`16` per block, column-major; the last block may be smaller, padded with the identity),
+/// so that the triangular solves have no division and no short dependency chain.
+pub fn invert_diagonal_blocks(l: &[f64], ld: usize, n: usize, inv: &mut [f64]) {
+    for (b, j0) in (0..n).step_by(4).enumerate() {
+        let m = (n - j0).min(4);
+        let blk = &mut inv[16 * b..16 * b + 16];
+        blk.fill(0.0);
+        // forward substitution on the unit vectors: column c of L_bb⁻¹
+        for c in 0..4 {
+            if c >= m {
+                blk[4 * c + c] = 1.0;
+                continue;
+            }
+            for i in 0..m {
+                let mut v = if i == c { 1.0 } else { 0.0 };
+                for k in c..i {
+                    v -= l[(j0 + k) * ld + j0 + i] * blk[4 * c + k];
+                }
+                blk[4 * c + i] = v / l[(j0 + i) * ld + j0 + i];
+            }
         }
-    }
-    // Lᵀ x = y, by dot products with the columns
-    for j in (0..n).rev() {
-        let col = &l[j * ld + j + 1..j * ld + n];
-        let s: f64 = col.iter().zip(&x[j + 1..n]).map(|(a, b)| a * b).sum();
-        x[j] = (x[j] - s) / l[j * ld + j];
     }
 }
 
-/// `y = H x` for symmetric `H[0..n, 0..n]` stored in its lower triangle.
-pub fn symv_lower(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
+/// Solve `L Lᵀ x = b` in place (`x` holds `b` on entry), `L` from [`cholesky_in_place`] and
+/// `inv` from [`invert_diagonal_blocks`].
+pub fn cholesky_solve(isa: Isa, l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2Fma | Isa::Avx512 => {
+            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+            unsafe { avx2::cholesky_solve(l, ld, n, inv, x) }
+        }
+        _ => cholesky_solve_impl::<Unfused>(l, ld, n, inv, x),
+    }
+}
+
+#[inline(always)]
+fn cholesky_solve_impl<F: Madd>(l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
+    // L y = b by blocks of four: y_b = L_bb⁻¹ y_b, then one pass over the rest of y
+    for (b, j0) in (0..n).step_by(4).enumerate() {
+        let m = (n - j0).min(4);
+        let blk: &[f64; 16] = inv[16 * b..16 * b + 16].try_into().expect("16");
+        let mut v = [0.0; 4];
+        v[..m].copy_from_slice(&x[j0..j0 + m]);
+        let y: [f64; 4] = std::array::from_fn(|i| (0..4).map(|c| blk[4 * c + i] * v[c]).sum());
+        x[j0..j0 + m].copy_from_slice(&y[..m]);
+        let j1 = j0 + m;
+        if j1 < n {
+            let (head, tail) = x.split_at_mut(j1);
+            let coef = [-head[j0], -head[j0 + 1], -head[j0 + 2], -head[j0 + 3]];
+            axpy4::<F, false>(&l[j1..], ld, j0, n - j1, &coef, &[0.0; 4], tail, &mut []);
+        }
+    }
+    // Lᵀ x = y from the end: four dot products in one pass, then x_b = L_bb⁻ᵀ x_b
+    let blocks = n.div_ceil(4);
+    for b in (0..blocks).rev() {
+        let j0 = 4 * b;
+        let m = (n - j0).min(4);
+        let j1 = j0 + m;
+        let mut v = [0.0; 4];
+        v[..m].copy_from_slice(&x[j0..j1]);
+        if j1 < n {
+            let d = dot4::<F>(&l[j1..], ld, j0, n - j1, &x[j1..n]);
+            for k in 0..4 {
+                v[k] -= d[k];
+            }
+        }
+        let blk: &[f64; 16] = inv[16 * b..16 * b + 16].try_into().expect("16");
+        let y: [f64; 4] = std::array::from_fn(|c| (0..4).map(|i| blk[4 * c + i] * v[i]).sum());
+        x[j0..j1].copy_from_slice(&y[..m]);
+    }
+}
+
+/// `y = H x` for a full (both triangles stored) `H[0..n, 0..n]`, by columns: no reduction
+/// chain, four columns per pass over `y`.
+pub fn gemv(isa: Isa, h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2Fma | Isa::Avx512 => {
+            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+            unsafe { avx2::gemv(h, ld, n, x, y) }
+        }
+        _ => gemv_impl::<Unfused>(h, ld, n, x, y),
+    }
+}
+
+#[inline(always)]
+fn gemv_impl<F: Madd>(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
+    y[..n].fill(0.0);
+    let mut j = 0;
+    while j + 4 <= n {
+        let coef = [x[j], x[j + 1], x[j + 2], x[j + 3]];
+        axpy4::<F, false>(h, ld, j, n, &coef, &[0.0; 4], y, &mut []);
+        j += 4;
+    }
+    for j in j..n {
+        axpy_impl::<F>(x[j], &h[j * ld..j * ld + n], &mut y[..n]);
+    }
+}
+
+/// Copy the lower triangle of `H[0..n, 0..n]` into the upper one.
+pub fn symmetrize(h: &mut [f64], ld: usize, n: usize) {
+    for j in 0..n {
+        for i in j + 1..n {
+            h[i * ld + j] = h[j * ld + i];
+        }
+    }
+}
+
+/// `y = H x` for symmetric `H[0..n, 0..n]` stored in its lower triangle (the tests' check).
+#[cfg(test)]
+fn symv_lower(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
     y[..n].fill(0.0);
     for j in 0..n {
         let col = &h[j * ld + j + 1..j * ld + n];
@@ -444,6 +678,81 @@ fn axpy_impl<F: Madd>(k: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// Four dot products `A[0..len, c + j] · x[0..len]`, `j < 4`, in one pass over `x`.
+#[inline(always)]
+fn dot4<F: Madd>(a: &[f64], lda: usize, c: usize, len: usize, x: &[f64]) -> [f64; 4] {
+    let col = |j: usize| &a[(c + j) * lda..(c + j) * lda + len];
+    let cols = [col(0), col(1), col(2), col(3)];
+    let x = &x[..len];
+    let mut acc = [[0.0; 8]; 4];
+    let chunks = len / 8;
+    for q in 0..chunks {
+        let xv: &[f64; 8] = x[8 * q..8 * q + 8].try_into().expect("8");
+        for j in 0..4 {
+            let cv: &[f64; 8] = cols[j][8 * q..8 * q + 8].try_into().expect("8");
+            for i in 0..8 {
+                acc[j][i] = F::madd(cv[i], xv[i], acc[j][i]);
+            }
+        }
+    }
+    let reduce = |j: usize| {
+        let s = &acc[j];
+        let mut t = ((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]));
+        for i in 8 * chunks..len {
+            t += cols[j][i] * x[i];
+        }
+        t
+    };
+    [reduce(0), reduce(1), reduce(2), reduce(3)]
+}
+
+/// `y[0..len] += Σ_j coef_j A[0..len, c + j]` (and the same with `coef2` into `y2` when
+/// `TWO`), `j < 4`, in one pass over `y`.
+#[inline(always)]
+fn axpy4<F: Madd, const TWO: bool>(
+    a: &[f64],
+    lda: usize,
+    c: usize,
+    len: usize,
+    coef: &[f64; 4],
+    coef2: &[f64; 4],
+    y: &mut [f64],
+    y2: &mut [f64],
+) {
+    let col = |j: usize| &a[(c + j) * lda..(c + j) * lda + len];
+    let cols = [col(0), col(1), col(2), col(3)];
+    let y = &mut y[..len];
+    let y2 = if TWO { &mut y2[..len] } else { &mut y2[..0] };
+    let chunks = len / 8;
+    for q in 0..chunks {
+        let yv: &mut [f64; 8] = (&mut y[8 * q..8 * q + 8]).try_into().expect("8");
+        let mut y2v = [0.0; 8];
+        if TWO {
+            y2v.copy_from_slice(&y2[8 * q..8 * q + 8]);
+        }
+        for j in 0..4 {
+            let cv: &[f64; 8] = cols[j][8 * q..8 * q + 8].try_into().expect("8");
+            for i in 0..8 {
+                yv[i] = F::madd(coef[j], cv[i], yv[i]);
+                if TWO {
+                    y2v[i] = F::madd(coef2[j], cv[i], y2v[i]);
+                }
+            }
+        }
+        if TWO {
+            y2[8 * q..8 * q + 8].copy_from_slice(&y2v);
+        }
+    }
+    for i in 8 * chunks..len {
+        for j in 0..4 {
+            y[i] += coef[j] * cols[j][i];
+            if TWO {
+                y2[i] += coef2[j] * cols[j][i];
+            }
+        }
+    }
+}
+
 #[inline(always)]
 fn dots_impl<F: Madd>(
     a: &[f64],
@@ -453,9 +762,29 @@ fn dots_impl<F: Madd>(
     x: &[f64],
     out: &mut [f64],
 ) {
-    for (c, o) in out[..shape.cols()].iter_mut().enumerate() {
-        let len = shape.len(c, full);
-        *o = dot_impl::<F>(&a[c * lda..c * lda + len], &x[..len]);
+    // columns of one step share their length: four at a time
+    let groups = (0..shape.steps)
+        .map(|k| {
+            (
+                k * shape.per_step,
+                shape.per_step,
+                shape.rows_per_step * (k + 1),
+            )
+        })
+        .chain(std::iter::once((
+            shape.steps * shape.per_step,
+            shape.tail,
+            full,
+        )));
+    for (c0, count, len) in groups {
+        let mut c = c0;
+        while c + 4 <= c0 + count {
+            out[c..c + 4].copy_from_slice(&dot4::<F>(a, lda, c, len, x));
+            c += 4;
+        }
+        for c in c..c0 + count {
+            out[c] = dot_impl::<F>(&a[c * lda..c * lda + len], &x[..len]);
+        }
     }
 }
 
@@ -471,14 +800,37 @@ fn axpys_impl<F: Madd>(
     y2: &mut [f64],
 ) {
     let two = !coef2.is_empty();
-    for c in 0..shape.cols() {
-        let len = shape.len(c, full);
-        let col = &a[c * lda..c * lda + len];
-        if coef[c] != 0.0 {
-            axpy_impl::<F>(coef[c], col, &mut y[..len]);
+    let groups = (0..shape.steps)
+        .map(|k| {
+            (
+                k * shape.per_step,
+                shape.per_step,
+                shape.rows_per_step * (k + 1),
+            )
+        })
+        .chain(std::iter::once((
+            shape.steps * shape.per_step,
+            shape.tail,
+            full,
+        )));
+    for (c0, count, len) in groups {
+        let mut c = c0;
+        while c + 4 <= c0 + count {
+            let k1: [f64; 4] = coef[c..c + 4].try_into().expect("4");
+            if two {
+                let k2: [f64; 4] = coef2[c..c + 4].try_into().expect("4");
+                axpy4::<F, true>(a, lda, c, len, &k1, &k2, y, y2);
+            } else {
+                axpy4::<F, false>(a, lda, c, len, &k1, &[0.0; 4], y, y2);
+            }
+            c += 4;
         }
-        if two && coef2[c] != 0.0 {
-            axpy_impl::<F>(coef2[c], col, &mut y2[..len]);
+        for c in c..c0 + count {
+            let col = &a[c * lda..c * lda + len];
+            axpy_impl::<F>(coef[c], col, &mut y[..len]);
+            if two {
+                axpy_impl::<F>(coef2[c], col, &mut y2[..len]);
+            }
         }
     }
 }
@@ -495,8 +847,8 @@ pub fn staircase_dots(
 ) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma => {
-            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma | Isa::Avx512 => {
+            // SAFETY: both are only constructed after detecting AVX2 and FMA.
             unsafe { avx2::staircase_dots(a, lda, shape, full, x, out) }
         }
         _ => dots_impl::<Unfused>(a, lda, shape, full, x, out),
@@ -518,8 +870,8 @@ pub fn staircase_axpy(
 ) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma => {
-            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma | Isa::Avx512 => {
+            // SAFETY: both are only constructed after detecting AVX2 and FMA.
             unsafe { avx2::staircase_axpy(a, lda, shape, full, coef, coef2, y, y2) }
         }
         _ => axpys_impl::<Unfused>(a, lda, shape, full, coef, coef2, y, y2),
@@ -530,8 +882,8 @@ pub fn staircase_axpy(
 pub fn dot(isa: Isa, a: &[f64], b: &[f64]) -> f64 {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma => {
-            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma | Isa::Avx512 => {
+            // SAFETY: both are only constructed after detecting AVX2 and FMA.
             unsafe { avx2::dot(a, b) }
         }
         _ => dot_impl::<Unfused>(a, b),
@@ -542,8 +894,8 @@ pub fn dot(isa: Isa, a: &[f64], b: &[f64]) -> f64 {
 pub fn axpy(isa: Isa, k: f64, x: &[f64], y: &mut [f64]) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma => {
-            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma | Isa::Avx512 => {
+            // SAFETY: both are only constructed after detecting AVX2 and FMA.
             unsafe { avx2::axpy(k, x, y) }
         }
         _ => axpy_impl::<Unfused>(k, x, y),
@@ -561,12 +913,13 @@ mod tests {
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     }
 
+    /// Every instruction set this CPU can run.
     fn isas() -> Vec<Isa> {
-        let mut v = vec![Isa::Portable];
-        if Isa::detect() != Isa::Portable {
-            v.push(Isa::detect());
+        match Isa::detect() {
+            Isa::Portable => vec![Isa::Portable],
+            Isa::Avx2Fma => vec![Isa::Portable, Isa::Avx2Fma],
+            Isa::Avx512 => vec![Isa::Portable, Isa::Avx2Fma, Isa::Avx512],
         }
-        v
     }
 
     #[test]
@@ -577,7 +930,9 @@ mod tests {
                 let (ldc, lda, ldb) = (round_up(rows, MR) + 8, round_up(rows, MR), 9);
                 let a: Vec<f64> = (0..lda * depth).map(|_| lcg(&mut s)).collect();
                 let b: Vec<f64> = (0..ldb * depth).map(|_| lcg(&mut s)).collect();
-                let c0: Vec<f64> = (0..ldc * round_up(cols, NR)).map(|_| lcg(&mut s)).collect();
+                let c0: Vec<f64> = (0..ldc * round_up(cols, NR_WIDE))
+                    .map(|_| lcg(&mut s))
+                    .collect();
                 for accumulate in [false, true] {
                     let mut c = c0.clone();
                     gemm_nt(
@@ -663,7 +1018,9 @@ mod tests {
                 let b: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
                 let mut x = b.clone();
                 cholesky_in_place(isa, &mut k, ld, n).unwrap();
-                cholesky_solve(&k, ld, n, &mut x);
+                let mut inv = vec![0.0; 16 * n.div_ceil(4)];
+                invert_diagonal_blocks(&k, ld, n, &mut inv);
+                cholesky_solve(isa, &k, ld, n, &inv, &mut x);
                 let mut y = vec![0.0; n];
                 symv_lower(&k0, ld, n, &x, &mut y);
                 for i in 0..n {
@@ -673,6 +1030,124 @@ mod tests {
                 bad[(n - 1) * ld + n - 1] = -1e3;
                 assert_eq!(cholesky_in_place(isa, &mut bad, ld, n), Err(n - 1));
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod bench {
+    use super::*;
+
+    /// Throughput of the Gram kernel on the M = 100, N = 32 shape (`cargo test --release --lib
+    /// gram_throughput -- --ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn gram_throughput() {
+        let shape = Staircase {
+            per_step: 101,
+            rows_per_step: 3,
+            steps: 32,
+            tail: 100,
+        };
+        let full = 97;
+        let ld = round_up(full, MR);
+        let mut a = vec![0.0; ld * shape.cols()];
+        for c in 0..shape.cols() {
+            for i in 0..shape.len(c, full) {
+                a[c * ld + i] = ((c * 7 + i * 3) % 11) as f64 * 0.1;
+            }
+        }
+        let w = vec![0.5; shape.cols()];
+        let mut k = vec![0.0; ld * ld];
+        let mut fl = 0.0;
+        for c in 0..shape.cols() {
+            let l = shape.len(c, full) as f64;
+            fl += l * (l + 1.0); // lower half, 2 flops per multiply–add
+        }
+        for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512] {
+            if isa == Isa::Avx512 && Isa::detect() != Isa::Avx512 {
+                continue;
+            }
+            let reps = 200;
+            let t = std::time::Instant::now();
+            for _ in 0..reps {
+                gram_lower(isa, &mut k, ld, full, &a, ld, &w, shape);
+            }
+            let dt = t.elapsed().as_secs_f64() / reps as f64;
+            println!(
+                "{isa:?}: {:.3} ms per Gram, {:.1} GFLOP/s (useful)",
+                dt * 1e3,
+                fl / dt * 1e-9
+            );
+            let rows = Staircase { tail: 0, ..shape };
+            let x = vec![0.3; ld];
+            let mut t = vec![0.0; shape.cols()];
+            let mut y = vec![0.0; ld];
+            let mut y2 = vec![0.0; ld];
+            let reps = 2000;
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                staircase_dots(isa, &a, ld, rows, full, &x, &mut t);
+            }
+            let t1 = t0.elapsed().as_secs_f64() / reps as f64;
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                staircase_axpy(isa, &a, ld, rows, full, &w, &[], &mut y, &mut []);
+            }
+            let t2 = t0.elapsed().as_secs_f64() / reps as f64;
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                staircase_axpy(isa, &a, ld, rows, full, &w, &w, &mut y, &mut y2);
+            }
+            let t3 = t0.elapsed().as_secs_f64() / reps as f64;
+            println!(
+                "   dots {:.1} us, axpy {:.1} us, axpy2 {:.1} us",
+                t1 * 1e6,
+                t2 * 1e6,
+                t3 * 1e6
+            );
+            // the M = 0 normal matrix: 96 × 96
+            let n = 96;
+            let ld = 96;
+            let mut spd = vec![0.0; ld * ld];
+            for i in 0..n {
+                for j in 0..n {
+                    spd[i + j * ld] = if i == j {
+                        n as f64
+                    } else {
+                        1.0 / (1.0 + (i + j) as f64)
+                    };
+                }
+            }
+            let mut kk = spd.clone();
+            let reps = 5000;
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                kk.copy_from_slice(&spd);
+                cholesky_in_place(isa, &mut kk, ld, n).unwrap();
+            }
+            let tc = t0.elapsed().as_secs_f64() / reps as f64;
+            let mut inv = vec![0.0; 16 * n.div_ceil(4)];
+            invert_diagonal_blocks(&kk, ld, n, &mut inv);
+            let mut x = vec![1.0; n];
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                cholesky_solve(isa, &kk, ld, n, &inv, &mut x);
+            }
+            let ts = t0.elapsed().as_secs_f64() / reps as f64;
+            let mut y = vec![0.0; n];
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                gemv(isa, &spd, ld, n, &x, &mut y);
+            }
+            let tg = t0.elapsed().as_secs_f64() / reps as f64;
+            println!(
+                "   n = 96: cholesky {:.2} us ({:.1} GFLOP/s), solve {:.2} us, gemv {:.2} us",
+                tc * 1e6,
+                (n * n * n) as f64 / 3.0 / tc * 1e-9,
+                ts * 1e6,
+                tg * 1e6
+            );
         }
     }
 }

@@ -3,16 +3,25 @@
 //! Every solve
 //! 1. condenses the states away (`condense`): with node 0 fixed, each chain's states are
 //!    affine in the controls, `Δx^i_k = S^i_k Δū + c^i_k`, which leaves a dense QP in
-//!    `w = (Δū_1..Δū_N, Δξ, Δy)` — `3N + 1 + M` variables — whose rows are the control boxes
-//!    (simple bounds), the nominal node rows and the CVaR rows (dense, through `S`), the sum
-//!    row and the `Δy` bounds;
-//! 2. runs Mehrotra's predictor–corrector method on it (`ipm`), factoring the normal matrix
-//!    `H + GᵀDG` once per iteration with the `Δy` block eliminated in closed form (`normal`);
+//!    `w = (Δū_1..Δū_N, Δξ, Δy, Δσ, Δs_node)` whose rows are the control boxes (simple
+//!    bounds), the nominal node rows and the CVaR rows (dense, through `S`), the sum row and
+//!    the bounds of `Δy`, `Δσ` and the node-row slacks;
+//! 2. runs Mehrotra's predictor–corrector method with Gondzio's centrality correctors on it
+//!    (`ipm`), factoring the normal matrix `H + GᵀDG` of the `3N + 1` dense variables once
+//!    per iteration, the other variables eliminated in closed form (`normal`);
 //! 3. recovers the states by forward substitution and every multiplier in [`QpSolution`]'s
 //!    convention, the dynamics multipliers by an adjoint recursion (`recover`).
 //!
-//! [`IpmWorkspace::new`] allocates everything at setup; `solve` allocates nothing. The dense
-//! products run on register-tiled kernels (`kernels`), with AVX2/FMA where the CPU has them.
+//! # Cost (N = 32)
+//! Condensing is `≈ 1.0 + 1.2·M` Mflop (the `S` recursion and each chain's state Hessian as a
+//! staircase Gram update); an iteration is `≈ 0.4 + 0.14·M` Mflop (the CVaR rows' Gram update
+//! dominates for `M ≥ 10`; the `97 × 97` Cholesky factor is 0.3 Mflop). The `S_k` have
+//! nonzeros only in the columns of `ū_1..ū_k`, and every kernel skips the zero part, which
+//! saves about two thirds of the work. Measured in `benches/qp_backends.rs`.
+//!
+//! [`IpmWorkspace::new`] allocates everything at setup; `solve` allocates nothing
+//! (`tests/alloc_condensed_ipm.rs`). The dense products run on register-tiled kernels
+//! (`kernels`), with AVX2/FMA or AVX-512 where the CPU has them.
 //!
 //! Only [`InitialNode::Fixed`] is supported.
 
@@ -26,7 +35,10 @@ mod rows;
 mod test_util;
 mod workspace;
 
-pub use workspace::IpmWorkspace;
+pub use kernels::Isa;
+pub use workspace::{IpmStats, IpmWorkspace};
+
+use std::time::Instant;
 
 use model::vehicle::ix;
 
@@ -57,14 +69,20 @@ pub struct CondensedIpmSettings {
     /// Most Gondzio centrality correctors per iteration (each one more solve with the same
     /// factorization; kept only while it lengthens the step).
     pub centrality_correctors: u32,
-    /// Most iterative-refinement steps per Newton solve (each about a tenth of an iteration's
-    /// work; taken only while the dual-residual block is off by more than `0.1·tol_feas`).
+    /// Most iterative-refinement steps of an iteration's final direction when the weights are
+    /// stiff (each about a tenth of an iteration's work; taken only while the dual-residual
+    /// block is off by more than `0.1·tol_feas`).
     pub refine_steps: u32,
-    /// Start from the previous solve's slacks and duals (with a zero step) instead of the
-    /// cold least-squares point.
+    /// Start from the previous solve's duals and the new QP's margins (with a zero step)
+    /// instead of the cold least-squares point: in the real-time iteration it saves about half
+    /// of the iterations (see `ipm::warm_start`). The first solve after setup or
+    /// [`CondensedIpm::reset_warm_start`], and any after an unusable one, starts cold.
     pub warm_start: bool,
-    /// Smallest slack and dual of a warm start.
+    /// Smallest slack, and smallest complementarity product `s·z`, of a warm start.
     pub warm_start_floor: f64,
+    /// Instruction set of the dense kernels; `None` picks the best the CPU has (a specific one
+    /// is for benchmarks and tests, and must be available).
+    pub isa: Option<Isa>,
 }
 
 impl Default for CondensedIpmSettings {
@@ -82,8 +100,9 @@ impl Default for CondensedIpmSettings {
             regularization: 1e-11,
             centrality_correctors: 4,
             refine_steps: 3,
-            warm_start: false,
+            warm_start: true,
             warm_start_floor: 1e-2,
+            isa: None,
         }
     }
 }
@@ -127,17 +146,36 @@ impl CondensedIpmSettings {
     }
 }
 
+/// Wall time of the stages of the last solve [ns].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolveTimes {
+    pub condense_ns: u64,
+    pub ipm_ns: u64,
+    pub recover_ns: u64,
+}
+
 /// [`QpBackend`] that condenses the states and solves the dense QP by an interior-point
 /// method (module docs).
 pub struct CondensedIpm {
     ws: IpmWorkspace,
     settings: CondensedIpmSettings,
+    times: SolveTimes,
 }
 
 impl CondensedIpm {
     /// The workspace, for diagnostics.
     pub fn workspace(&self) -> &IpmWorkspace {
         &self.ws
+    }
+
+    /// Extra work of the last solve (correctors, accuracy repairs).
+    pub fn stats(&self) -> IpmStats {
+        self.ws.stats
+    }
+
+    /// Stage times of the last solve.
+    pub fn times(&self) -> SolveTimes {
+        self.times
     }
 
     /// Forget the previous solve (the next warm-started solve starts cold).
@@ -185,9 +223,19 @@ impl QpBackend for CondensedIpm {
                 what: "the condensed IPM needs a fixed node 0",
             });
         }
+        let mut ws = IpmWorkspace::new(dims);
+        if let Some(isa) = settings.isa {
+            if !isa.available() {
+                return Err(SetupError::Unsupported {
+                    what: "this CPU lacks the requested instruction set",
+                });
+            }
+            ws.isa = isa;
+        }
         Ok(Self {
-            ws: IpmWorkspace::new(dims),
+            ws,
             settings: settings.clone(),
+            times: SolveTimes::default(),
         })
     }
 
@@ -206,13 +254,22 @@ impl QpBackend for CondensedIpm {
             sol.objective = f64::NAN;
             return QpStatus::PrimalInfeasible;
         }
+        let t0 = Instant::now();
         if condense::condense_in_place(&mut self.ws, qp).is_err() {
             sol.iterations = 0;
             sol.objective = f64::NAN;
             return QpStatus::NumericalError;
         }
+        let t1 = Instant::now();
         let (outcome, iterations) = ipm::run(&mut self.ws, &self.settings);
-        recover::recover(&self.ws, qp, sol);
+        let t2 = Instant::now();
+        recover::recover(&mut self.ws, qp, sol);
+        let ns = |a: Instant, b: Instant| (b - a).as_nanos() as u64;
+        self.times = SolveTimes {
+            condense_ns: ns(t0, t1),
+            ipm_ns: ns(t1, t2),
+            recover_ns: ns(t2, Instant::now()),
+        };
         sol.iterations = iterations;
         let status = match outcome {
             Outcome::Solved => QpStatus::Solved,

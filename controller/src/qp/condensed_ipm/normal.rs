@@ -30,7 +30,7 @@
 //! Cost per iteration: `≈ (nr + M)·3N³/2` multiply–adds for the Gram, `nz³/6` for the
 //! Cholesky factor.
 
-use super::kernels::{self, cholesky_in_place, cholesky_solve, gram_lower};
+use super::kernels::{self, cholesky_in_place, cholesky_solve, gram_lower, invert_diagonal_blocks};
 use super::workspace::IpmWorkspace;
 
 /// The factorization failed even with the largest regularization.
@@ -45,24 +45,22 @@ pub fn factor(ws: &mut IpmWorkspace, reg: f64, retries: u32) -> Result<f64, NotP
     for _ in 0..=retries {
         assemble(ws, reg);
         let l = ws.layout;
-        match cholesky_in_place(ws.isa, &mut ws.k, l.ld, l.nz) {
-            Ok(()) => {
-                if l.m > 0 {
-                    // q = K₀⁻¹ a for the sum row
-                    let mut q = std::mem::take(&mut ws.q_sum);
-                    q.fill(0.0);
-                    q[l.xi()] = ws.m_alpha;
-                    for i in 1..=l.m {
-                        q[l.y(i)] = 1.0;
-                    }
-                    q[l.sigma()] = ws.sum_sigma;
-                    solve_base(ws, &mut q);
-                    ws.gamma = sum_row(ws, &q);
-                    ws.q_sum = q;
+        if cholesky_in_place(ws.isa, &mut ws.k, l.ld, l.nz).is_ok() {
+            invert_diagonal_blocks(&ws.k, l.ld, l.nz, &mut ws.inv_diag);
+            if l.m > 0 {
+                // q = K₀⁻¹ a for the sum row
+                let mut q = std::mem::take(&mut ws.q_sum);
+                q.fill(0.0);
+                q[l.xi()] = ws.m_alpha;
+                for i in 1..=l.m {
+                    q[l.y(i)] = 1.0;
                 }
-                return Ok(reg);
+                q[l.sigma()] = ws.sum_sigma;
+                solve_base(ws, &mut q);
+                ws.gamma = sum_row(ws, &q);
+                ws.q_sum = q;
             }
-            Err(_) => {}
+            return Ok(reg);
         }
         reg = if reg > 0.0 { reg * 100.0 } else { 1e-12 };
     }
@@ -189,7 +187,7 @@ fn solve_base(ws: &IpmWorkspace, x: &mut [f64]) {
         let v = &ws.at[l.col_v(i) * ld..][..l.nz];
         kernels::axpy(ws.isa, -xy[i - 1] / ws.d_y[i - 1], v, xz);
     }
-    cholesky_solve(&ws.k, ld, l.nz, xz);
+    cholesky_solve(ws.isa, &ws.k, ld, l.nz, &ws.inv_diag, xz);
     // Δy = (r_y − Vᵀ Δz) / D;  Δσ = r_σ / D_σ
     for i in 1..=l.m {
         let v = &ws.at[l.col_v(i) * ld..][..l.nz];

@@ -5,41 +5,95 @@
 //! # Adjoint
 //! Stationarity in `Δx^i_k` (`k ≥ 1`) reads
 //! `hx ∘ x_k + gx_k + A_kᵀ λ_k + C_{k−1}ᵀ λ_{k−1} + (row terms) = 0` (no `λ_N`), so
-//! `λ_{k−1} = −C_{k−1}⁻ᵀ (hx ∘ x_k + gx_k + A_kᵀ λ_k + …)` from `k = N` down. The particles go
-//! first: their row terms are the CVaR multipliers on `e`. The nominal chain then collects the
-//! node rows' `cx μ` and every particle's coupling `Bn_kᵀ λ^p_k + Dn_{k−1}ᵀ λ^p_{k−1}`.
+//! `λ_{k−1} = −C_{k−1}⁻ᵀ (hx ∘ x_k + gx_k + A_kᵀ λ_k + …)` from `k = N` down (the nominal chain's
+//! `A`, `C` include its `Bn`, `Dn`). The particles go first: their row terms are the CVaR
+//! multipliers on `e`. The nominal chain then collects the node rows' `cx μ` and every
+//! particle's coupling `Bn_kᵀ λ^p_k + Dn_{k−1}ᵀ λ^p_{k−1}`.
 
 use super::workspace::IpmWorkspace;
 use crate::qp::{MpcQp, QpSolution, VecU, VecX, kkt};
 use model::NU;
 
-/// Write the steps and multipliers of the IPM iterate in `ws` into `sol` (all but
-/// `objective` and `iterations`).
-pub fn recover(ws: &IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) {
+/// Write the steps, multipliers and objective of the IPM iterate in `ws` into `sol` (all but
+/// `iterations`).
+pub fn recover(ws: &mut IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) {
+    let l = ws.layout;
+    let (d, n, m) = (&l.dims, l.n, l.m);
+
+    multipliers(ws, sol);
+    // states, nominal first: x_{k+1} = C⁻¹ (rhs − A x_k − B u_k − D u_{k+1} − Bn x̄_k − Dn x̄_{k+1})
+    forward(ws, qp, sol, 0);
+    // Each particle's adjoint right after its states, while its blocks are in cache (they are
+    // most of the QP's memory); its coupling to the nominal chain is collected per node.
+    ws.couple.fill(VecX::zeros());
+    let e = qp.cvar.as_ref().map_or(0, |c| c.e_index);
+    for i in 1..=m {
+        forward(ws, qp, sol, i);
+        for k in (1..=n).rev() {
+            let node = d.node(i, k);
+            let mut g = qp.hx[node].component_mul(&sol.dx[node]) + qp.gx[node];
+            if k < n {
+                let iv = d.interval(i, k);
+                g += qp.dynamics[iv].a.tr_mul(&sol.lambda_dyn[iv]);
+            }
+            let c = d.cvar(i, k);
+            g[e] += sol.mu_cvar_plus[c] - sol.mu_cvar_minus[c];
+            let iv = d.interval(i, k - 1);
+            let lam = -ws.c_inv[iv].tr_mul(&g);
+            sol.lambda_dyn[iv] = lam;
+            // interval k − 1 couples x̄_{k−1} (through Bn) and x̄_k (through Dn)
+            let b = &qp.dynamics[iv];
+            ws.couple[k - 1] += b.bn.tr_mul(&lam);
+            ws.couple[k] += b.dn.tr_mul(&lam);
+        }
+    }
+    for k in (1..=n).rev() {
+        let node = d.node(0, k);
+        let mut g = qp.hx[node].component_mul(&sol.dx[node]) + qp.gx[node] + ws.couple[k];
+        if k < n {
+            let (b, lam) = (
+                &qp.dynamics[d.interval(0, k)],
+                &sol.lambda_dyn[d.interval(0, k)],
+            );
+            g += (b.a + b.bn).tr_mul(lam);
+        }
+        for j in 0..l.nr {
+            let r = d.node_row(k, j);
+            g += qp.node_rows[r].cx * sol.mu_node[r];
+        }
+        let iv = d.interval(0, k - 1);
+        sol.lambda_dyn[iv] = -ws.c_inv[iv].tr_mul(&g);
+    }
+    sol.objective = kkt::objective(qp, sol);
+}
+
+/// The states of chain `i` by forward substitution (the nominal chain's must be there for a
+/// particle).
+fn forward(ws: &IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution, i: usize) {
+    let d = &ws.layout.dims;
+    sol.dx[d.node(i, 0)] = VecX::zeros();
+    for k in 0..d.horizon {
+        let b = &qp.dynamics[d.interval(i, k)];
+        let x = sol.dx[d.node(i, k)];
+        let mut r = b.rhs - b.b * sol.du[k] - b.d * sol.du[k + 1];
+        if i == 0 {
+            r -= (b.a + b.bn) * x;
+        } else {
+            r -= b.a * x + b.bn * sol.dx[d.node(0, k)] + b.dn * sol.dx[d.node(0, k + 1)];
+        }
+        sol.dx[d.node(i, k + 1)] = ws.c_inv[d.interval(i, k)] * r;
+    }
+}
+
+/// Controls, risk variables, slacks and every inequality multiplier from the iterate.
+fn multipliers(ws: &IpmWorkspace, sol: &mut QpSolution) {
     let l = ws.layout;
     let (d, n, m) = (&l.dims, l.n, l.m);
     let (w, z) = (&ws.it.w, &ws.it.z);
-
     sol.du[0] = VecU::zeros();
     for k in 1..=n {
         sol.du[k] = VecU::from_column_slice(&w[NU * (k - 1)..NU * k]);
     }
-    // states, nominal first: x_{k+1} = C⁻¹ (rhs − A x_k − B u_k − D u_{k+1} − Bn x̄_k − Dn x̄_{k+1})
-    for i in 0..=m {
-        sol.dx[d.node(i, 0)] = VecX::zeros();
-        for k in 0..n {
-            let b = &qp.dynamics[d.interval(i, k)];
-            let x = sol.dx[d.node(i, k)];
-            let mut r = b.rhs - b.b * sol.du[k] - b.d * sol.du[k + 1];
-            if i == 0 {
-                r -= (b.a + b.bn) * x;
-            } else {
-                r -= b.a * x + b.bn * sol.dx[d.node(0, k)] + b.dn * sol.dx[d.node(0, k + 1)];
-            }
-            sol.dx[d.node(i, k + 1)] = ws.c_inv[d.interval(i, k)] * r;
-        }
-    }
-
     for k in 1..=n {
         for j in 0..NU {
             let c = NU * (k - 1) + j;
@@ -74,43 +128,4 @@ pub fn recover(ws: &IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) {
         sol.d_sigma = 0.0;
         sol.mu_sigma = 0.0;
     }
-
-    // adjoint, particles first
-    let e = qp.cvar.as_ref().map_or(0, |c| c.e_index);
-    for i in (1..=m).chain(std::iter::once(0)) {
-        for k in (1..=n).rev() {
-            let node = d.node(i, k);
-            let mut g = qp.hx[node].component_mul(&sol.dx[node]) + qp.gx[node];
-            if k < n {
-                let (b, lam) = (
-                    &qp.dynamics[d.interval(i, k)],
-                    &sol.lambda_dyn[d.interval(i, k)],
-                );
-                g += b.a.tr_mul(lam);
-                if i == 0 {
-                    g += b.bn.tr_mul(lam);
-                }
-            }
-            if i > 0 {
-                let c = d.cvar(i, k);
-                g[e] += sol.mu_cvar_plus[c] - sol.mu_cvar_minus[c];
-            } else {
-                for j in 0..l.nr {
-                    let r = d.node_row(k, j);
-                    g += qp.node_rows[r].cx * sol.mu_node[r];
-                }
-                for p in 1..=m {
-                    if k < n {
-                        let iv = d.interval(p, k);
-                        g += qp.dynamics[iv].bn.tr_mul(&sol.lambda_dyn[iv]);
-                    }
-                    let iv = d.interval(p, k - 1);
-                    g += qp.dynamics[iv].dn.tr_mul(&sol.lambda_dyn[iv]);
-                }
-            }
-            let iv = d.interval(i, k - 1);
-            sol.lambda_dyn[iv] = -ws.c_inv[iv].tr_mul(&g);
-        }
-    }
-    sol.objective = kkt::objective(qp, sol);
 }

@@ -210,11 +210,23 @@ impl Direction {
     }
 }
 
+/// Counts of the last solve's extra work, for diagnostics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct IpmStats {
+    /// Centrality correctors kept.
+    pub correctors: u32,
+    /// Iterations whose weights were stiff enough for the accuracy repair.
+    pub stiff_iterations: u32,
+    /// Iterative-refinement solves.
+    pub refinements: u32,
+}
+
 /// Every buffer of the backend (see the module docs for the layouts).
 #[derive(Clone, Debug)]
 pub struct IpmWorkspace {
     pub layout: Layout,
     pub isa: Isa,
+    pub stats: IpmStats,
 
     // ---- condensing ----
     /// `C⁻¹` of every interval (nominal: of `c + dn`), `[dims.interval(i, k)]`.
@@ -234,7 +246,7 @@ pub struct IpmWorkspace {
     pub chain_w: Vec<f64>,
 
     // ---- condensed QP ----
-    /// Condensed Hessian of `(Δū, Δξ)`, lower triangle, `ld × ld` (the `Δy` Hessian is `h_y I`).
+    /// Condensed Hessian of `(Δū, Δξ)`, `ld × ld`, both triangles (the `Δy` Hessian is `h_y I`).
     pub h: Vec<f64>,
     /// Condensed gradient, `[nw]`, and the constant the condensing drops (so that
     /// `½wᵀHw + fᵀw + f0` is the QP objective).
@@ -261,15 +273,19 @@ pub struct IpmWorkspace {
 
     // ---- interior point ----
     pub it: Iterate,
-    /// Previous solve's iterate, for the warm start.
-    pub prev: Iterate,
+    /// The last iterate of this solve that met the reduced tolerances.
+    pub best: Iterate,
+    /// Previous usable solve's duals, for the warm start.
+    pub prev_z: Vec<f64>,
     pub prev_valid: bool,
     pub aff: Direction,
     pub dir: Direction,
     /// Whether some `d = z/s` is large (see `ipm::newton`).
     pub stiff: bool,
-    /// Normal matrix and its factor, `ld × ld`.
+    /// Normal matrix and its factor, `ld × ld`, and the inverses of the factor's `4 × 4`
+    /// diagonal blocks, `[16·⌈nz/4⌉]`.
     pub k: Vec<f64>,
+    pub inv_diag: Vec<f64>,
     /// `At` column weights of the normal matrix, `[cols]`.
     pub col_w: Vec<f64>,
     /// `(Δy, Δσ)` block: the diagonal `D_j` and scratch, `[ny]`.
@@ -285,6 +301,9 @@ pub struct IpmWorkspace {
     /// Per-side scratch: `Gw`, primal residual, complementarity target, normal-equation
     /// weights and right-hand-side coefficients, `[sides]`.
     pub g_w: Vec<f64>,
+    /// `1/s` and `1/z` of the current iterate (`1/z` zero on masked sides).
+    pub inv_s: Vec<f64>,
+    pub inv_z: Vec<f64>,
     pub r_p: Vec<f64>,
     pub r_c: Vec<f64>,
     pub d: Vec<f64>,
@@ -296,6 +315,8 @@ pub struct IpmWorkspace {
     pub gt_z: Vec<f64>,
     pub hw: Vec<f64>,
     pub rhs: Vec<f64>,
+    /// Recovery: the particles' adjoint terms on each nominal node, `[k]`, `k = 0..=N`.
+    pub couple: Vec<VecX>,
     /// Refinement residual and `H Δw`, `[nw]`.
     pub e: Vec<f64>,
     pub hw_dir: Vec<f64>,
@@ -310,6 +331,7 @@ impl IpmWorkspace {
         Self {
             layout: l,
             isa: Isa::detect(),
+            stats: IpmStats::default(),
             c_inv: vec![MatXX::zeros(); c * n],
             p_nom: vec![MatXX::zeros(); n],
             bu_nom: vec![MatXU::zeros(); n],
@@ -333,12 +355,14 @@ impl IpmWorkspace {
             node_soft: vec![0.0; l.nt],
             h_slack: 0.0,
             it: Iterate::new(&l),
-            prev: Iterate::new(&l),
+            best: Iterate::new(&l),
+            prev_z: vec![0.0; l.sides],
             prev_valid: false,
             aff: Direction::new(&l),
             dir: Direction::new(&l),
             stiff: false,
             k: vec![0.0; l.ld * l.ld],
+            inv_diag: vec![0.0; 16 * l.nz.div_ceil(4)],
             col_w: vec![0.0; cols],
             d_y: vec![0.0; l.ny],
             y_tmp: vec![0.0; l.ny],
@@ -347,6 +371,8 @@ impl IpmWorkspace {
             q_sum: vec![0.0; l.nw],
             gamma: 0.0,
             g_w: vec![0.0; l.sides],
+            inv_s: vec![1.0; l.sides],
+            inv_z: vec![0.0; l.sides],
             r_p: vec![0.0; l.sides],
             r_c: vec![0.0; l.sides],
             d: vec![0.0; l.sides],
@@ -358,6 +384,7 @@ impl IpmWorkspace {
             rhs: vec![0.0; l.nw],
             e: vec![0.0; l.nw],
             hw_dir: vec![0.0; l.nw],
+            couple: vec![VecX::zeros(); n + 1],
         }
     }
 }

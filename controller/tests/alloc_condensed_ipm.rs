@@ -1,0 +1,148 @@
+//! `CondensedIpm::solve` allocates nothing after setup: not on random structured QPs of every
+//! kind of row, not with the warm start, not on refused data, and not in a real-time loop.
+
+mod qp_support;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use controller::ocp::{Ocp, Scaling};
+use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::qp::{InitialNode, QpBackend, QpDims, QpSolution, QpStatus};
+use controller::reference::ReferenceFile;
+use controller::rti::Rti;
+use controller::settings::MpcSettings;
+use controller::sqp::SqpSettings;
+use model::vehicle::ix;
+use model::{TireSets, VehicleConfig};
+use qp_support::{Shape, random_qp, rng};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by `f` (one test function: no other test thread allocates meanwhile).
+fn count(f: impl FnOnce()) -> usize {
+    ALLOCS.store(0, Ordering::SeqCst);
+    COUNTING.store(true, Ordering::SeqCst);
+    f();
+    COUNTING.store(false, Ordering::SeqCst);
+    ALLOCS.load(Ordering::SeqCst)
+}
+
+const SOLVES: usize = 12;
+
+#[test]
+fn solve_allocates_nothing() {
+    for (m, warm) in [(0, false), (3, false), (10, false), (10, true)] {
+        let d = QpDims {
+            horizon: 12,
+            particles: m,
+            node_rows: 3,
+            initial: InitialNode::Fixed,
+        };
+        let qps: Vec<_> = (0..4)
+            .map(|s| random_qp(&mut rng(s), d, &Shape::default()).0)
+            .collect();
+        let settings = CondensedIpmSettings {
+            warm_start: warm,
+            ..CondensedIpmSettings::default()
+        };
+        let mut b = CondensedIpm::setup(&d, &settings).unwrap();
+        let mut sol = QpSolution::new(&d);
+        assert_eq!(b.solve(&qps[0], &mut sol), QpStatus::Solved);
+        let mut statuses = [QpStatus::InvalidData; SOLVES];
+        let allocs = count(|| {
+            for (j, s) in statuses.iter_mut().enumerate() {
+                *s = b.solve(&qps[j % qps.len()], &mut sol);
+            }
+        });
+        assert!(
+            statuses.iter().all(|s| s.is_usable()),
+            "M={m}: {statuses:?}"
+        );
+        assert_eq!(allocs, 0, "M={m} warm={warm}: {allocs} allocations");
+
+        // refusals and failures allocate nothing either
+        let mut bad = qps[1].clone();
+        bad.gx[0][0] = f64::NAN;
+        let mut crossed = qps[2].clone();
+        crossed.u_lo[3][1] = 2.0;
+        crossed.u_hi[3][1] = 1.0;
+        let refused = count(|| {
+            assert_eq!(b.solve(&bad, &mut sol), QpStatus::InvalidData);
+            assert_eq!(b.solve(&crossed, &mut sol), QpStatus::PrimalInfeasible);
+        });
+        assert_eq!(refused, 0, "M={m}");
+    }
+
+    // the nominal real-time iteration on this backend: nothing allocates in a tick
+    let veh = VehicleConfig::builtin();
+    let settings = MpcSettings::default();
+    let ocp = Ocp::new(
+        veh.chassis,
+        veh.limits,
+        vec![TireSets::builtin().nominal],
+        settings.ocp(),
+        Scaling::default(),
+    )
+    .unwrap();
+    let reference = ReferenceFile::builtin()
+        .reference("builtin", settings.planning_margin_m)
+        .unwrap();
+    let ipm = CondensedIpmSettings {
+        warm_start: true,
+        ..CondensedIpmSettings::default()
+    };
+    let mut rti: Rti<CondensedIpm> =
+        Rti::new(ocp, reference.clone(), &ipm, SqpSettings::default()).unwrap();
+    let state_at = |s: f64| {
+        let mut x = reference.at(s).x;
+        x[ix::T] = s;
+        x
+    };
+    let mut s = 10.0;
+    for _ in 0..20 {
+        rti.tick(&state_at(s));
+        s += 0.25;
+    }
+    let ticks = 100;
+    let mut fresh = 0;
+    let allocs = count(|| {
+        for _ in 0..ticks {
+            if rti.tick(&state_at(s)).status.is_fresh() {
+                fresh += 1;
+            }
+            s += 0.25;
+        }
+    });
+    assert_eq!(fresh, ticks, "every tick should plan");
+    assert_eq!(allocs, 0, "{allocs} allocations in {ticks} real-time ticks");
+}
