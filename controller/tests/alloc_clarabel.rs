@@ -6,54 +6,14 @@
 
 mod qp_support;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
 use controller::qp::{InitialNode, QpBackend, QpDims, QpSolution, QpStatus};
 use qp_support::{Shape, random_qp, rng};
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations made by `f` (tests in this file run one at a time: see `main` note below).
-fn count(f: impl FnOnce()) -> usize {
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
-    f();
-    COUNTING.store(false, Ordering::SeqCst);
-    ALLOCS.load(Ordering::SeqCst)
-}
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 /// Allocations per `solve` made inside clarabel itself (its timers), whatever the problem.
 const CLARABEL_ALLOCS_PER_SOLVE: usize = 1;
@@ -75,7 +35,7 @@ fn solve_allocates_only_inside_clarabel() {
     let cones = [SupportedConeT::NonnegativeConeT(2)];
     let mut bare = DefaultSolver::new(&p, &[1.0, -1.0], &a, &[1.0, 1.0], &cones, settings).unwrap();
     bare.solve();
-    let bare_allocs = count(|| {
+    let bare_allocs = alloc_counter::allocations(|| {
         for _ in 0..SOLVES {
             bare.solve();
         }
@@ -102,7 +62,7 @@ fn solve_allocates_only_inside_clarabel() {
         // warm-up
         assert_eq!(b.solve(&qps[0], &mut sol), QpStatus::Solved);
         let mut statuses = [QpStatus::InvalidData; SOLVES];
-        let allocs = count(|| {
+        let allocs = alloc_counter::allocations(|| {
             for (j, s) in statuses.iter_mut().enumerate() {
                 *s = b.solve(&qps[j % qps.len()], &mut sol);
             }
@@ -117,7 +77,7 @@ fn solve_allocates_only_inside_clarabel() {
         // the refusals allocate nothing at all
         let mut bad = qps[1].clone();
         bad.gx[0][0] = f64::NAN;
-        let refused = count(|| {
+        let refused = alloc_counter::allocations(|| {
             for _ in 0..SOLVES {
                 assert_eq!(b.solve(&bad, &mut sol), QpStatus::InvalidData);
             }

@@ -3,9 +3,6 @@
 
 mod qp_support;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
 use controller::ocp::{Ocp, Scaling};
 use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
 use controller::qp::{InitialNode, QpBackend, QpDims, QpSolution, QpStatus};
@@ -17,45 +14,8 @@ use model::vehicle::ix;
 use model::{TireSets, VehicleConfig};
 use qp_support::{Shape, random_qp, rng};
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations made by `f` (one test function: no other test thread allocates meanwhile).
-fn count(f: impl FnOnce()) -> usize {
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
-    f();
-    COUNTING.store(false, Ordering::SeqCst);
-    ALLOCS.load(Ordering::SeqCst)
-}
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 const SOLVES: usize = 12;
 
@@ -79,7 +39,7 @@ fn solve_allocates_nothing() {
         let mut sol = QpSolution::new(&d);
         assert_eq!(b.solve(&qps[0], &mut sol), QpStatus::Solved);
         let mut statuses = [QpStatus::InvalidData; SOLVES];
-        let allocs = count(|| {
+        let allocs = alloc_counter::allocations(|| {
             for (j, s) in statuses.iter_mut().enumerate() {
                 *s = b.solve(&qps[j % qps.len()], &mut sol);
             }
@@ -96,7 +56,7 @@ fn solve_allocates_nothing() {
         let mut crossed = qps[2].clone();
         crossed.u_lo[3][1] = 2.0;
         crossed.u_hi[3][1] = 1.0;
-        let refused = count(|| {
+        let refused = alloc_counter::allocations(|| {
             assert_eq!(b.solve(&bad, &mut sol), QpStatus::InvalidData);
             assert_eq!(b.solve(&crossed, &mut sol), QpStatus::PrimalInfeasible);
         });
@@ -135,7 +95,7 @@ fn solve_allocates_nothing() {
     }
     let ticks = 100;
     let mut fresh = 0;
-    let allocs = count(|| {
+    let allocs = alloc_counter::allocations(|| {
         for _ in 0..ticks {
             if rti.tick(&state_at(s)).status.is_fresh() {
                 fresh += 1;

@@ -1,54 +1,14 @@
 //! `lqr::install` and `GainSchedule::gain_at` run every tick: they must not allocate. A
 //! counting global allocator (this file only) proves it after the schedules are built.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-
 use controller::lqr::{self, LqrSettings};
 use controller::ocp::{Ocp, Scaling};
 use controller::reference::ReferenceFile;
 use controller::settings::MpcSettings;
 use model::{TireSets, VehicleConfig};
 
-struct Counting;
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Allocations made by `f`. The file holds one test, so nothing else runs meanwhile.
-fn count(f: impl FnOnce()) -> usize {
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
-    f();
-    COUNTING.store(false, Ordering::SeqCst);
-    ALLOCS.load(Ordering::SeqCst)
-}
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 #[test]
 fn install_and_gain_at_allocate_nothing() {
@@ -74,7 +34,7 @@ fn install_and_gain_at_allocate_nothing() {
     let lap = reference.lap_m();
     // Warm-up, then 1000 ticks along two laps (wrapping at s = 0 and negative s included).
     lqr::install(&mut ocp, &schedules, 0.0).unwrap();
-    let n = count(|| {
+    let n = alloc_counter::allocations(|| {
         for tick in 0..1000 {
             let s0 = -10.0 + tick as f64 * 2.0 * lap / 1000.0;
             lqr::install(&mut ocp, &schedules, s0).unwrap();

@@ -1,9 +1,6 @@
 //! Allocations per real-time tick after warm-up: none from ramp's own code, and exactly the
 //! pinned number from inside clarabel (its per-solve timers), so that any new one fails.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use controller::ocp::{Ocp, Scaling};
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
 use controller::qp::{MpcQp, QpBackend, QpSolution};
@@ -14,31 +11,8 @@ use controller::sqp::SqpSettings;
 use model::vehicle::ix;
 use model::{TireSets, VehicleConfig};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    let r = f();
-    (r, ALLOCATIONS.load(Ordering::Relaxed) - before)
-}
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 /// clarabel 0.11 allocates once per `solve()` (its timers); measured on its own below.
 const CLARABEL_ALLOCATIONS_PER_SOLVE: usize = 1;
@@ -79,7 +53,7 @@ fn nominal_tick_allocates_only_inside_clarabel() {
         s += 0.25;
     }
     let ticks = 500;
-    let (fresh, total) = count(|| {
+    let (fresh, total) = alloc_counter::count(|| {
         let mut fresh = 0;
         for _ in 0..ticks {
             if rti.tick(&state_at(s)).status.is_fresh() {
@@ -98,7 +72,7 @@ fn nominal_tick_allocates_only_inside_clarabel() {
     ocp2.linearize(rti.iterate(), &reference, &mut qp);
     let mut sol = QpSolution::new(ocp.dims());
     backend.solve(&qp, &mut sol);
-    let (_, per_solve) = count(|| backend.solve(&qp, &mut sol));
+    let (_, per_solve) = alloc_counter::count(|| backend.solve(&qp, &mut sol));
     assert_eq!(
         per_solve, CLARABEL_ALLOCATIONS_PER_SOLVE,
         "clarabel's allocations per solve changed"

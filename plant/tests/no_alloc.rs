@@ -2,38 +2,11 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use model::Track;
 use plant::Command;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards to the system allocator unchanged; only counts calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
 #[test]
 fn step_does_not_allocate() {
@@ -60,12 +33,12 @@ fn step_does_not_allocate() {
         }
     };
     plant.step(&steer(&plant));
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = alloc_counter::so_far();
     for _ in 0..2000 {
         plant.step(&steer(&plant));
         let _ = plant.track().centerline.project(0.0, 0.0, None);
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = alloc_counter::so_far();
     assert!(plant.status().is_running(), "{:?}", plant.status());
     assert!(
         plant.frenet().s > 520.0,
@@ -75,5 +48,5 @@ fn step_does_not_allocate() {
     assert_eq!(after - before, 0, "allocations in step");
     // The counter does count.
     let boxed = std::hint::black_box(Box::new(after));
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) > after && *boxed == after);
+    assert!(alloc_counter::so_far() > after && *boxed == after);
 }
