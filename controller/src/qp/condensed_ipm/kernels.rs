@@ -1064,10 +1064,11 @@ mod bench {
             let l = shape.len(c, full) as f64;
             fl += l * (l + 1.0); // lower half, 2 flops per multiply–add
         }
-        for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512] {
-            if isa == Isa::Avx512 && Isa::detect() != Isa::Avx512 {
-                continue;
-            }
+        // Only instruction sets this CPU has (the kernels' safety contract).
+        for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512]
+            .into_iter()
+            .filter(|i| i.available())
+        {
             let reps = 200;
             let t = std::time::Instant::now();
             for _ in 0..reps {
