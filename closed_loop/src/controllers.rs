@@ -107,6 +107,8 @@ pub struct ControllerSpec {
     pub lqr: LqrSettings,
     pub sqp: SqpSettings,
     pub backend: BackendKind,
+    /// SQP iterations per tick (1: the paper's real-time iteration).
+    pub iterations_per_tick: usize,
 }
 
 impl ControllerSpec {
@@ -119,6 +121,7 @@ impl ControllerSpec {
             lqr: LqrSettings::default(),
             sqp: SqpSettings::default(),
             backend: BackendKind::default(),
+            iterations_per_tick: 1,
         }
     }
 
@@ -205,7 +208,8 @@ fn build_with<B: QpBackend + 'static>(
         spec.mpc.ocp(),
         Scaling::default(),
     )?;
-    let rti: Rti<B> = Rti::new(ocp, reference.clone(), backend, spec.sqp)?;
+    let mut rti: Rti<B> = Rti::new(ocp, reference.clone(), backend, spec.sqp)?;
+    rti.set_iterations_per_tick(spec.iterations_per_tick);
     if thetas.len() == 1 {
         return Ok(Box::new(rti));
     }

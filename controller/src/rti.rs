@@ -111,6 +111,8 @@ pub struct Rti<B: QpBackend> {
     initialized: bool,
     /// Re-simulate the particles at the start of every tick ([`Ocp::simulate_particles`]).
     resimulate: bool,
+    /// SQP iterations per tick (1: the real-time iteration of the paper).
+    iterations_per_tick: usize,
 }
 
 impl<B: QpBackend> Rti<B> {
@@ -132,6 +134,7 @@ impl<B: QpBackend> Rti<B> {
             reference,
             initialized: false,
             resimulate: dims.particles > 0,
+            iterations_per_tick: 1,
         })
     }
 
@@ -163,6 +166,11 @@ impl<B: QpBackend> Rti<B> {
     /// there are particles).
     pub fn set_resimulate(&mut self, on: bool) {
         self.resimulate = on;
+    }
+
+    /// SQP iterations per tick (at least 1; more stop early at convergence or a failed QP).
+    pub fn set_iterations_per_tick(&mut self, n: usize) {
+        self.iterations_per_tick = n.max(1);
     }
 
     /// Forget the warm start; the next tick starts from the reference.
@@ -221,7 +229,13 @@ impl<B: QpBackend> Rti<B> {
                 self.ocp.simulate_particles(&mut self.it, &self.reference) as u32;
         }
 
-        let report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+        let mut report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+        for _ in 1..self.iterations_per_tick {
+            if report.status != SqpStatus::IterationLimit {
+                break;
+            }
+            report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+        }
         self.initialized = true;
         self.plan.s0 = s0;
         self.plan.u.copy_from_slice(&self.it.u);

@@ -229,3 +229,22 @@ fn invalid_and_infeasible_states_keep_the_last_plan() {
     back[ix::T] = 66.0;
     assert!(rti.tick(&back).status.is_fresh());
 }
+
+#[test]
+fn more_sqp_iterations_per_tick_converge_further() {
+    let (_, reference, _) = setup();
+    let state = state_on_line(&reference, 90.0);
+    let mut moved = state;
+    moved[ix::E] += 0.8;
+    let mut last_step = Vec::new();
+    for iterations in [1, 8] {
+        let mut r = rti();
+        r.set_iterations_per_tick(iterations);
+        r.prime(&state, 60);
+        last_step.push(r.tick(&moved).step);
+    }
+    assert!(
+        last_step[1] < 0.1 * last_step[0],
+        "steps after one tick: {last_step:?}"
+    );
+}

@@ -37,6 +37,9 @@ pub struct Args {
     /// Controller rate [Hz] (default: the paper's, 100 Hz nominal, 20 Hz risk-averse).
     #[arg(long)]
     pub rate_hz: Option<f64>,
+    /// SQP iterations per controller tick (1: the paper's real-time iteration).
+    #[arg(long, default_value_t = 1)]
+    pub sqp_iterations: usize,
     /// MPC horizon N (intervals of 3 m; default 32 as in the paper).
     #[arg(long)]
     pub horizon: Option<usize>,
@@ -80,6 +83,7 @@ pub fn races(args: &Args) -> anyhow::Result<Vec<RunSummary>> {
     let tires = TireSets::builtin();
     let mut spec = ControllerSpec::new(kind);
     spec.backend = backend;
+    spec.iterations_per_tick = args.sqp_iterations;
     if let Some(n) = args.horizon {
         spec.mpc.horizon = n;
     }
