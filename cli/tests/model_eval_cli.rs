@@ -32,7 +32,11 @@ fn run(args: &[&str], stdin: &str) -> Output {
     // Write on a thread: a large input would otherwise fill the pipes both ways and deadlock.
     let writer = std::thread::spawn(move || pipe.write_all(input.as_bytes()));
     let out = child.wait_with_output().expect("wait for ramp");
-    writer.join().unwrap().expect("write stdin");
+    // A command that fails before reading (a bad `--vehicle`) closes its stdin: a broken
+    // pipe is then expected, any other write error is not.
+    if let Err(e) = writer.join().unwrap() {
+        assert_eq!(e.kind(), std::io::ErrorKind::BrokenPipe, "write stdin: {e}");
+    }
     out
 }
 
