@@ -1,9 +1,9 @@
 //! Settings of the [`Actuator`](crate::Actuator): plan-age thresholds, dead reckoning, the
 //! fallback's braking and lateral hold, and the vehicle it commands.
 
-use core::fmt;
-
 use model::{ActuatorLimits, Vehicle, VehicleConfig};
+pub use shared_types::setting::SettingsError;
+use shared_types::setting::{non_negative, positive};
 
 /// Settings of the [`Actuator`](crate::Actuator), with the reason for each default.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -148,48 +148,5 @@ impl ActuatorSettings {
             }
         }
         Ok(())
-    }
-}
-
-/// A setting that cannot be used: `Copy + Eq`, no heap data.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct SettingsError {
-    /// The field, as spelled in [`ActuatorSettings`].
-    pub field: &'static str,
-    /// What is wrong with it.
-    pub problem: &'static str,
-}
-
-impl fmt::Display for SettingsError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "actuator_bridge::SettingsError: `{}` {}",
-            self.field, self.problem
-        )
-    }
-}
-
-impl core::error::Error for SettingsError {}
-
-fn positive(field: &'static str, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError {
-            field,
-            problem: "must be finite and positive",
-        })
-    }
-}
-
-fn non_negative(field: &'static str, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError {
-            field,
-            problem: "must be finite and non-negative",
-        })
     }
 }

@@ -1,9 +1,9 @@
 //! Settings of the [`Estimator`](crate::Estimator): plausibility limits, jump envelopes,
 //! staleness and the load-transfer source.
 
-use core::fmt;
-
 use model::{Vehicle, VehicleConfig};
+pub use shared_types::setting::SettingsError;
+use shared_types::setting::{non_negative, positive};
 
 /// Where the published `ΔF_z` comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -139,48 +139,5 @@ impl EstimatorSettings {
         non_negative("speed_jump_margin_mps", self.speed_jump_margin_mps)?;
         non_negative("heading_jump_margin_rad", self.heading_jump_margin_rad)?;
         Ok(())
-    }
-}
-
-/// A setting that cannot be used: `Copy + Eq`, no heap data.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct SettingsError {
-    /// The field, as spelled in [`EstimatorSettings`].
-    pub field: &'static str,
-    /// What is wrong with it.
-    pub problem: &'static str,
-}
-
-impl fmt::Display for SettingsError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "estimator_bridge::SettingsError: `{}` {}",
-            self.field, self.problem
-        )
-    }
-}
-
-impl core::error::Error for SettingsError {}
-
-fn positive(field: &'static str, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError {
-            field,
-            problem: "must be finite and positive",
-        })
-    }
-}
-
-fn non_negative(field: &'static str, value: f64) -> Result<(), SettingsError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(SettingsError {
-            field,
-            problem: "must be finite and non-negative",
-        })
     }
 }

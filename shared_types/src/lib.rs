@@ -93,6 +93,7 @@ mod ins;
 mod plan;
 pub mod rt;
 mod services;
+pub mod setting;
 mod state;
 mod wire_enum;
 
