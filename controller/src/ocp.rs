@@ -275,6 +275,16 @@ impl Ocp {
         Ok(())
     }
 
+    /// Squared static sliding thresholds `(3 μ F_nom,z / C)²` of both axles under `θ̄`: the
+    /// adhesion rows are divided by them so that they are O(1).
+    fn adhesion_norm(&self) -> [f64; 2] {
+        let th = &self.theta[0];
+        [
+            (3.0 * th.mu_f * self.veh.f_nom_zf() / th.c_f).powi(2),
+            (3.0 * th.mu_r * self.veh.f_nom_zr() / th.c_r).powi(2),
+        ]
+    }
+
     /// Feedback gain of particle `i ≥ 1` at node `k`.
     pub fn gain(&self, i: usize, k: usize) -> &Gain {
         &self.gains[(i - 1) * (self.dims.horizon + 1) + k]
@@ -570,10 +580,7 @@ impl Ocp {
         }
         // Normalize by the static sliding threshold so the rows are O(1).
         let th = self.theta[0];
-        let norm = [
-            (3.0 * th.mu_f * self.veh.f_nom_zf() / th.c_f).powi(2),
-            (3.0 * th.mu_r * self.veh.f_nom_zr() / th.c_r).powi(2),
-        ];
+        let norm = self.adhesion_norm();
         for k in 0..=n {
             let x = it.x[self.dims.node(0, k)];
             let u = it.u[k];
@@ -734,14 +741,10 @@ impl Ocp {
             ev.cost += w * slack;
         }
         if self.settings.adhesion {
+            let norm = self.adhesion_norm();
             for k in 1..=n {
                 let idx = self.dims.node(0, k);
                 let g = vehicle::adhesion(&self.veh, &it.x[idx], &it.u[k], &self.theta[0]);
-                let th = self.theta[0];
-                let norm = [
-                    (3.0 * th.mu_f * self.veh.f_nom_zf() / th.c_f).powi(2),
-                    (3.0 * th.mu_r * self.veh.f_nom_zr() / th.c_r).powi(2),
-                ];
                 add_violation(g[0] / norm[0], false, &mut ev);
                 add_violation(g[1] / norm[1], false, &mut ev);
             }
@@ -793,10 +796,7 @@ impl Ocp {
         }
         if self.settings.adhesion {
             let th = self.theta[0];
-            let norm = [
-                (3.0 * th.mu_f * self.veh.f_nom_zf() / th.c_f).powi(2),
-                (3.0 * th.mu_r * self.veh.f_nom_zr() / th.c_r).powi(2),
-            ];
+            let norm = self.adhesion_norm();
             for k in 1..=n {
                 let idx = self.dims.node(0, k);
                 let g = vehicle::adhesion(&self.veh, &trial.x[idx], &trial.u[k], &th);
