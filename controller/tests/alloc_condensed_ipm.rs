@@ -3,15 +3,13 @@
 
 mod qp_support;
 
-use controller::ocp::{Ocp, Scaling};
+mod mpc_support;
+
 use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
 use controller::qp::{InitialNode, QpBackend, QpDims, QpSolution, QpStatus};
-use controller::reference::ReferenceFile;
 use controller::rti::Rti;
 use controller::settings::MpcSettings;
 use controller::sqp::SqpSettings;
-use model::vehicle::ix;
-use model::{TireSets, VehicleConfig};
 use qp_support::{Shape, random_qp, rng};
 
 #[global_allocator]
@@ -64,30 +62,16 @@ fn solve_allocates_nothing() {
     }
 
     // the nominal real-time iteration on this backend: nothing allocates in a tick
-    let veh = VehicleConfig::builtin();
     let settings = MpcSettings::default();
-    let ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        vec![TireSets::builtin().nominal],
-        settings.ocp(),
-        Scaling::default(),
-    )
-    .unwrap();
-    let reference = ReferenceFile::builtin()
-        .reference("builtin", settings.planning_margin_m)
-        .unwrap();
+    let ocp = mpc_support::nominal_ocp(&settings);
+    let reference = mpc_support::reference(&settings);
     let ipm = CondensedIpmSettings {
         warm_start: true,
         ..CondensedIpmSettings::default()
     };
     let mut rti: Rti<CondensedIpm> =
         Rti::new(ocp, reference.clone(), &ipm, SqpSettings::default()).unwrap();
-    let state_at = |s: f64| {
-        let mut x = reference.at(s).x;
-        x[ix::T] = s;
-        x
-    };
+    let state_at = |s: f64| mpc_support::state_on_line(&reference, s);
     let mut s = 10.0;
     for _ in 0..20 {
         rti.tick(&state_at(s));

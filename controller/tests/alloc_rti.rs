@@ -1,15 +1,13 @@
 //! Allocations per real-time tick after warm-up: none from ramp's own code, and exactly the
 //! pinned number from inside clarabel (its per-solve timers), so that any new one fails.
 
-use controller::ocp::{Ocp, Scaling};
+mod mpc_support;
+
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
 use controller::qp::{MpcQp, QpBackend, QpSolution};
-use controller::reference::ReferenceFile;
 use controller::rti::Rti;
 use controller::settings::MpcSettings;
 use controller::sqp::SqpSettings;
-use model::vehicle::ix;
-use model::{TireSets, VehicleConfig};
 
 #[global_allocator]
 static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
@@ -19,20 +17,9 @@ const CLARABEL_ALLOCATIONS_PER_SOLVE: usize = 1;
 
 #[test]
 fn nominal_tick_allocates_only_inside_clarabel() {
-    let veh = VehicleConfig::builtin();
     let settings = MpcSettings::default();
-    let ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        vec![TireSets::builtin().nominal],
-        settings.ocp(),
-        Scaling::default(),
-    )
-    .unwrap();
-    let file = ReferenceFile::builtin();
-    let reference = file
-        .reference("builtin", settings.planning_margin_m)
-        .unwrap();
+    let ocp = mpc_support::nominal_ocp(&settings);
+    let reference = mpc_support::reference(&settings);
     let mut rti: Rti<ClarabelBackend> = Rti::new(
         ocp.clone(),
         reference.clone(),
@@ -42,11 +29,7 @@ fn nominal_tick_allocates_only_inside_clarabel() {
     .unwrap();
 
     // The state advances along the racing line at 100 Hz, so every tick shifts the plan.
-    let state_at = |s: f64| {
-        let mut x = reference.at(s).x;
-        x[ix::T] = s;
-        x
-    };
+    let state_at = |s: f64| mpc_support::state_on_line(&reference, s);
     let mut s = 10.0;
     for _ in 0..20 {
         rti.tick(&state_at(s));

@@ -2,76 +2,51 @@
 //! iteration's fixed point and recovery from a perturbation, and clear statuses for states
 //! it cannot plan from.
 
-use controller::ocp::{Iterate, Ocp, Scaling};
+use controller::ocp::{Iterate, Ocp};
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
 use controller::qp::{MpcQp, kkt};
-use controller::reference::{Reference, ReferenceFile};
+use controller::reference::Reference;
 use controller::rti::{PlanStatus, Rti};
 use controller::settings::MpcSettings;
 use controller::sqp::{Sqp, SqpSettings, SqpStatus};
+use model::VehicleConfig;
 use model::vehicle::ix;
-use model::{NX, TireSets, VehicleConfig};
+
+mod mpc_support;
+
+use mpc_support::{nominal_ocp, state_on_line};
 
 fn setup() -> (Ocp, Reference, MpcSettings) {
-    let veh = VehicleConfig::builtin();
     let settings = MpcSettings::default();
-    let ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        vec![TireSets::builtin().nominal],
-        settings.ocp(),
-        Scaling::default(),
+    (
+        nominal_ocp(&settings),
+        mpc_support::reference(&settings),
+        settings,
     )
-    .unwrap();
-    let reference = ReferenceFile::builtin()
-        .reference("builtin", settings.planning_margin_m)
-        .unwrap();
-    (ocp, reference, settings)
 }
 
-/// The path state on the racing line at `s` (time state zero, `s` in slot 7).
-fn state_on_line(reference: &Reference, s: f64) -> [f64; NX] {
-    let mut x = reference.at(s).x;
-    x[ix::T] = s;
-    x
-}
-
-fn rti() -> Rti<ClarabelBackend> {
-    let (ocp, reference, _) = setup();
+/// The nominal MPC with `settings`, on clarabel.
+fn rti_with(settings: &MpcSettings) -> Rti<ClarabelBackend> {
+    let reference = mpc_support::reference(settings);
     Rti::new(
-        ocp,
+        nominal_ocp(settings),
         reference,
         &ClarabelSettings::default(),
         SqpSettings::default(),
     )
     .unwrap()
+}
+
+fn rti() -> Rti<ClarabelBackend> {
+    rti_with(&MpcSettings::default())
 }
 
 /// The nominal MPC with hard track bounds (no elastic slack).
 fn rti_hard_bounds() -> Rti<ClarabelBackend> {
-    let veh = VehicleConfig::builtin();
-    let settings = MpcSettings {
+    rti_with(&MpcSettings {
         track_slack_weight: 0.0,
         ..MpcSettings::default()
-    };
-    let ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        vec![TireSets::builtin().nominal],
-        settings.ocp(),
-        Scaling::default(),
-    )
-    .unwrap();
-    let reference = ReferenceFile::builtin()
-        .reference("builtin", settings.planning_margin_m)
-        .unwrap();
-    Rti::new(
-        ocp,
-        reference,
-        &ClarabelSettings::default(),
-        SqpSettings::default(),
-    )
-    .unwrap()
+    })
 }
 
 #[test]

@@ -3,36 +3,26 @@
 //! saturation is C¹ and stays within the actuator limits.
 
 use controller::lqr::{self, LqrSettings};
-use controller::ocp::{Iterate, Ocp, Scaling, soft_clamp};
+use controller::ocp::{Iterate, soft_clamp};
 use controller::planner::Planner;
 use controller::qp::VecX;
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
-use controller::reference::{Reference, ReferenceFile};
 use controller::risk::RiskAverse;
 use controller::rti::Rti;
 use controller::settings::MpcSettings;
 use controller::sqp::SqpSettings;
 use model::vehicle::ix;
-use model::{NX, TireParams, TireSets, VehicleConfig};
+use model::{TireParams, TireSets, VehicleConfig};
 
-fn reference(settings: &MpcSettings) -> Reference {
-    ReferenceFile::builtin()
-        .reference("builtin", settings.planning_margin_m)
-        .unwrap()
-}
+mod mpc_support;
+
+use mpc_support::{reference, state_on_line as state_at};
 
 fn planner(thetas: Vec<TireParams>) -> Box<dyn Planner> {
     let veh = VehicleConfig::builtin();
     let settings = MpcSettings::default();
     let reference = reference(&settings);
-    let ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        thetas.clone(),
-        settings.ocp(),
-        Scaling::default(),
-    )
-    .unwrap();
+    let ocp = mpc_support::ocp(&settings, thetas.clone());
     let rti: Rti<ClarabelBackend> = Rti::new(
         ocp,
         reference.clone(),
@@ -51,12 +41,6 @@ fn planner(thetas: Vec<TireParams>) -> Box<dyn Planner> {
     )
     .unwrap();
     Box::new(RiskAverse::new(rti, schedules).unwrap())
-}
-
-fn state_at(reference: &Reference, s: f64) -> [f64; NX] {
-    let mut x = reference.at(s).x;
-    x[ix::T] = s;
-    x
 }
 
 #[test]
@@ -101,14 +85,7 @@ fn resimulated_particles_satisfy_their_dynamics() {
     let thetas: Vec<TireParams> = std::iter::once(tires.nominal)
         .chain(tires.mpc[3..6].iter().copied())
         .collect();
-    let mut ocp = Ocp::new(
-        veh.chassis,
-        veh.limits,
-        thetas.clone(),
-        settings.ocp(),
-        Scaling::default(),
-    )
-    .unwrap();
+    let mut ocp = mpc_support::ocp(&settings, thetas.clone());
     let schedules = lqr::gain_schedules(
         &veh.chassis,
         &reference,
