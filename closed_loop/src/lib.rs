@@ -2,10 +2,12 @@
 //! estimator, a controller and the actuator interpolator on one simulated clock, and the
 //! controllers of the experiments.
 
-pub mod controllers;
 pub mod runner;
 
-pub use controllers::{BackendKind, ControllerKind, ControllerSpec};
+/// The controllers of the experiments; they live in `controller::spec` so that the controller
+/// process builds them the same way.
+pub use controller::spec as controllers;
+pub use controller::spec::{BackendKind, ControllerKind, ControllerSpec};
 pub use runner::{
     ComputeDelay, Outcome, Percentiles, RunResult, RunSpec, StageStats, TickStats, World, run,
 };

@@ -11,5 +11,6 @@ pub mod reference;
 pub mod risk;
 pub mod rti;
 pub mod settings;
+pub mod spec;
 pub mod sqp;
 pub mod wire;

@@ -1,18 +1,18 @@
-//! The controllers of the experiments (paper §VI) and how to build them.
+//! The controllers of the experiments (paper §VI) and how to build them from configuration.
 
 use std::str::FromStr;
 
-use controller::lqr::{self, LqrSettings};
-use controller::ocp::{Ocp, Scaling};
-use controller::planner::Planner;
-use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
-use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
-use controller::qp::{QpBackend, SetupError};
-use controller::reference::Reference;
-use controller::risk::RiskAverse;
-use controller::rti::Rti;
-use controller::settings::{MpcSettings, SettingsError};
-use controller::sqp::SqpSettings;
+use crate::lqr::{self, LqrSettings};
+use crate::ocp::{Ocp, Scaling};
+use crate::planner::Planner;
+use crate::qp::clarabel::{ClarabelBackend, ClarabelSettings};
+use crate::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use crate::qp::{QpBackend, SetupError};
+use crate::reference::Reference;
+use crate::risk::RiskAverse;
+use crate::rti::Rti;
+use crate::settings::{MpcSettings, SettingsError};
+use crate::sqp::SqpSettings;
 use model::{TireParams, TireSets, VehicleConfig};
 
 /// The controllers compared in the paper.
@@ -164,7 +164,7 @@ pub enum BuildError {
     #[error("LQR settings: {0}")]
     LqrSettings(#[from] lqr::LqrSettingsError),
     #[error("risk-averse setup: {0}")]
-    Risk(#[from] controller::risk::RiskSetupError),
+    Risk(#[from] crate::risk::RiskSetupError),
 }
 
 /// Build the planner of `spec` on `reference`.
