@@ -361,8 +361,6 @@ impl Ocp {
     /// Returns the number of particles that could not be simulated to the end.
     pub fn simulate_particles(&self, it: &mut Iterate, reference: &Reference) -> usize {
         let (n, m) = (self.dims.horizon, self.dims.particles);
-        let ds = self.settings.ds_m;
-        let h = 0.5 * ds;
         let mut failed = 0;
         for i in 1..=m {
             let theta = self.theta[i];
@@ -375,45 +373,145 @@ impl Ocp {
                 &theta,
                 kappa0,
             );
-            'nodes: for k in 0..n {
+            for k in 0..n {
                 let kappa = reference.kappa(self.s_node(it.s0, k + 1));
                 let x_k = it.x[self.dims.node(i, k)];
                 let idx = self.dims.node(i, k + 1);
-                let mut converged = false;
-                for _ in 0..8 {
-                    let (u, slope) = self.chain_control_and_slope(it, i, k + 1);
-                    let lin = trapezoid::linearize_node(&self.veh, &it.x[idx], &u, &theta, kappa);
-                    let x = it.x[idx];
-                    let f = VecX::from_fn(|r, _| x[r] - x_k[r] - h * (xp_k[r] + lin.xp[r]));
-                    let scaled =
-                        (0..NX).fold(0.0_f64, |a, r| a.max((f[r] / self.scale.x[r]).abs()));
-                    if !scaled.is_finite() {
-                        break;
-                    }
-                    if scaled < 1e-10 {
-                        xp_k = lin.xp.into();
-                        converged = true;
-                        break;
-                    }
-                    // ∂f/∂x_{k+1} with u_{k+1} = sat(ū − K (x − x̄)).
-                    let d = nalgebra::Matrix3::from_diagonal(&VecU::from(slope));
-                    let jac =
-                        MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
-                    let Some(step) = jac.lu().solve(&f) else {
-                        break;
-                    };
-                    for r in 0..NX {
-                        it.x[idx][r] -= step[r];
-                    }
+                // Predictor: the particle's own guess or the nominal's increment from the
+                // particle's node k, whichever leaves the smaller residual.
+                let (xn_k, xn_k1) = (it.x[self.dims.node(0, k)], it.x[self.dims.node(0, k + 1)]);
+                let follow: [f64; NX] = std::array::from_fn(|r| x_k[r] + xn_k1[r] - xn_k[r]);
+                let own = it.x[idx];
+                let r_own = self.interval_residual(it, i, k, &x_k, &xp_k, &own, kappa);
+                it.x[idx] = follow;
+                let r_follow = self.interval_residual(it, i, k, &x_k, &xp_k, &follow, kappa);
+                if r_own < r_follow {
+                    it.x[idx] = own;
                 }
-                let x = it.x[idx];
-                if !converged || !particle_in_model_range(&x) {
-                    failed += 1;
-                    break 'nodes;
+                match self.solve_interval(it, i, k, &x_k, &xp_k, kappa) {
+                    Some(xp) if particle_in_model_range(&it.x[idx]) => xp_k = xp,
+                    _ => {
+                        failed += 1;
+                        break;
+                    }
                 }
             }
         }
         failed
+    }
+
+    /// Largest scaled residual of particle `i`'s interval `k` with `x_{k+1} = x` (the
+    /// feedback law evaluated at `x`; `it.x` at node `k + 1` must already hold `x`).
+    fn interval_residual(
+        &self,
+        it: &Iterate,
+        i: usize,
+        k: usize,
+        x_k: &[f64; NX],
+        xp_k: &[f64; NX],
+        x: &[f64; NX],
+        kappa: f64,
+    ) -> f64 {
+        let h = 0.5 * self.settings.ds_m;
+        let u = self.chain_control(it, i, k + 1);
+        let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], kappa);
+        let worst = (0..NX).fold(0.0_f64, |a, r| {
+            a.max(((x[r] - x_k[r] - h * (xp_k[r] + xp[r])) / self.scale.x[r]).abs())
+        });
+        if worst.is_finite() {
+            worst
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Solve particle `i`'s trapezoidal interval `k` for `x_{k+1}` (in `it`, from the guess
+    /// it holds) by damped Newton: the wheel-slip dynamics are stiff and the tire saturates,
+    /// so a full step can overshoot into a spinning wheel; the step is halved until the
+    /// residual falls. Returns `x'_{k+1}`, or `None` when Newton does not converge.
+    fn solve_interval(
+        &self,
+        it: &mut Iterate,
+        i: usize,
+        k: usize,
+        x_k: &[f64; NX],
+        xp_k: &[f64; NX],
+        kappa: f64,
+    ) -> Option<[f64; NX]> {
+        const TOL: f64 = 1e-9;
+        let h = 0.5 * self.settings.ds_m;
+        let theta = self.theta[i];
+        let idx = self.dims.node(i, k + 1);
+        for _ in 0..16 {
+            let (u, slope) = self.chain_control_and_slope(it, i, k + 1);
+            let lin = trapezoid::linearize_node(&self.veh, &it.x[idx], &u, &theta, kappa);
+            let x = it.x[idx];
+            let f = VecX::from_fn(|r, _| x[r] - x_k[r] - h * (xp_k[r] + lin.xp[r]));
+            let worst = (0..NX).fold(0.0_f64, |a, r| a.max((f[r] / self.scale.x[r]).abs()));
+            if !worst.is_finite() {
+                return None;
+            }
+            if worst < TOL {
+                return Some(lin.xp.into());
+            }
+            // ∂f/∂x_{k+1} with u_{k+1} = sat(ū − K (x − x̄)).
+            let d = nalgebra::Matrix3::from_diagonal(&VecU::from(slope));
+            let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
+            let step = jac.lu().solve(&f)?;
+            let mut t = 1.0;
+            loop {
+                let trial: [f64; NX] = std::array::from_fn(|r| x[r] - t * step[r]);
+                it.x[idx] = trial;
+                let r = self.interval_residual(it, i, k, x_k, xp_k, &trial, kappa);
+                if r < worst || t < 1.0 / 16.0 {
+                    break;
+                }
+                t *= 0.5;
+            }
+        }
+        None
+    }
+
+    /// Set the risk variables to their best values for the particles as they are: with
+    /// `G^i = max_k g_k(x^i_k)` each particle's worst bound excess, `ξ` minimizes
+    /// `Mα ξ + Σ max(0, G^i − ξ)` (a breakpoint `G^j`: the function is convex, piecewise
+    /// linear, falling before the `⌈Mα⌉`-th largest `G` and rising after it), `y^i = max(0,
+    /// G^i − ξ)`, and the elastic slack `σ` takes what is left, so that every CVaR row holds.
+    /// `σ` is then `max(0, Mα · CVaR_α(G))`, the sample CVaR of paper eq. 6 computed
+    /// directly. Without particles nothing changes. Allocates nothing (`O(M²)` for the
+    /// breakpoint search, a few µs at M = 100).
+    pub fn settle_risk_variables(&self, it: &mut Iterate, reference: &Reference) {
+        let (n, m) = (self.dims.horizon, self.dims.particles);
+        if m == 0 {
+            return;
+        }
+        for i in 1..=m {
+            let mut worst = f64::NEG_INFINITY;
+            for k in 1..=n {
+                let (mid, half) = mid_half(&reference.at(self.s_node(it.s0, k)));
+                let e = it.x[self.dims.node(i, k)][ix::E];
+                worst = worst.max((e - mid).abs() - half);
+            }
+            it.y[i - 1] = worst;
+        }
+        let m_alpha = m as f64 * self.settings.alpha;
+        let h =
+            |xi: f64, g: &[f64]| m_alpha * xi + g.iter().map(|gi| (gi - xi).max(0.0)).sum::<f64>();
+        let xi =
+            it.y.iter()
+                .copied()
+                .min_by(|a, b| h(*a, &it.y).total_cmp(&h(*b, &it.y)))
+                .unwrap_or(0.0);
+        for y in &mut it.y {
+            *y = (*y - xi).max(0.0);
+        }
+        it.xi = xi;
+        let excess = m_alpha * xi + it.y.iter().sum::<f64>();
+        it.sigma = if self.settings.cvar_slack_weight > 0.0 {
+            excess.max(0.0)
+        } else {
+            0.0
+        };
     }
 
     /// Linearize at `it` and write every value of `qp` (its dimensions must be `self.dims()`).

@@ -109,8 +109,6 @@ pub struct Rti<B: QpBackend> {
     shifted: Iterate,
     plan: Plan,
     initialized: bool,
-    /// Re-simulate the particles at the start of every tick ([`Ocp::simulate_particles`]).
-    resimulate: bool,
     /// SQP iterations per tick (1: the real-time iteration of the paper).
     iterations_per_tick: usize,
 }
@@ -133,7 +131,6 @@ impl<B: QpBackend> Rti<B> {
             sqp,
             reference,
             initialized: false,
-            resimulate: dims.particles > 0,
             iterations_per_tick: 1,
         })
     }
@@ -162,10 +159,15 @@ impl<B: QpBackend> Rti<B> {
         self.sqp.backend_name()
     }
 
-    /// Whether particles are re-simulated at the start of each tick (default: yes when
-    /// there are particles).
+    /// The SQP driver (its last QP and solution, for diagnostics).
+    pub fn sqp(&self) -> &Sqp<B> {
+        &self.sqp
+    }
+
+    /// Whether particles are re-simulated at every SQP iteration and line-search trial
+    /// ([`SqpSettings::shoot_particles`]; default: yes).
     pub fn set_resimulate(&mut self, on: bool) {
-        self.resimulate = on;
+        self.sqp.set_shoot_particles(on);
     }
 
     /// SQP iterations per tick (at least 1; more stop early at convergence or a failed QP).
@@ -224,10 +226,6 @@ impl<B: QpBackend> Rti<B> {
             self.it.x[self.ocp.dims().node(i, 0)] = x_init;
         }
         self.it.u[0] = u_init;
-        if self.resimulate {
-            self.plan.particles_lost =
-                self.ocp.simulate_particles(&mut self.it, &self.reference) as u32;
-        }
 
         let mut report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
         for _ in 1..self.iterations_per_tick {
@@ -252,6 +250,7 @@ impl<B: QpBackend> Rti<B> {
         self.plan.step = report.alpha * report.step_norm;
         self.plan.qp_iterations = report.qp_iterations;
         self.plan.max_defect = report.eval.max_defect;
+        self.plan.particles_lost = report.particles_lost;
         self.plan.times = report.times;
         self.plan.tick_ns = start.elapsed().as_nanos() as u64;
         &self.plan

@@ -34,6 +34,12 @@ pub struct SqpSettings {
     /// When the full step fails the merit test, try one second-order correction (one more
     /// QP solve with corrected right-hand sides) before backtracking.
     pub second_order_correction: bool,
+    /// Risk-averse problems: re-simulate the particles under their feedback law at the
+    /// iterate and at every line-search trial, and settle the risk variables on them
+    /// ([`Ocp::simulate_particles`], [`Ocp::settle_risk_variables`]). The QP keeps the
+    /// particles as variables (multiple shooting, paper §IV); the merit function sees them
+    /// as what they are, functions of `(x̄, ū)`.
+    pub shoot_particles: bool,
 }
 
 impl Default for SqpSettings {
@@ -48,6 +54,7 @@ impl Default for SqpSettings {
             penalty_min: 1.0,
             penalty_margin: 2.0,
             second_order_correction: false,
+            shoot_particles: true,
         }
     }
 }
@@ -86,6 +93,9 @@ pub struct StepReport {
     pub step_norm: f64,
     /// Penalty used in the merit function.
     pub penalty: f64,
+    /// Particles whose simulation at the accepted iterate failed (they left the model's
+    /// range: they spin); 0 without particle shooting.
+    pub particles_lost: u32,
     /// Cost and violation after the step.
     pub eval: Evaluation,
     pub times: StageTimes,
@@ -145,6 +155,11 @@ impl<B: QpBackend> Sqp<B> {
         &self.settings
     }
 
+    /// Turn particle shooting on or off ([`SqpSettings::shoot_particles`]).
+    pub fn set_shoot_particles(&mut self, on: bool) {
+        self.settings.shoot_particles = on;
+    }
+
     /// Reset the merit penalty (e.g. before an unrelated problem).
     pub fn reset_penalty(&mut self) {
         self.penalty = self.settings.penalty_min;
@@ -160,6 +175,7 @@ impl<B: QpBackend> Sqp<B> {
             alpha: 0.0,
             step_norm: 0.0,
             penalty: self.penalty,
+            particles_lost: 0,
             eval: Evaluation::default(),
             times,
         };
@@ -167,6 +183,11 @@ impl<B: QpBackend> Sqp<B> {
             return report;
         }
         let t = Instant::now();
+        let shoot = self.settings.shoot_particles && ocp.dims().particles > 0;
+        if shoot {
+            report.particles_lost = ocp.simulate_particles(it, reference) as u32;
+            ocp.settle_risk_variables(it, reference);
+        }
         ocp.linearize(it, reference, &mut self.qp);
         times.linearize_ns = elapsed_ns(t);
 
@@ -184,20 +205,26 @@ impl<B: QpBackend> Sqp<B> {
 
         let t = Instant::now();
         let step_norm = self.step_norm();
+        let eval0 = ocp.evaluate(it, reference);
+        let linear_violated = eval0.max_infeasibility > self.settings.tol_feasibility;
         self.penalty = self
             .penalty
-            .max(self.settings.penalty_margin * self.multiplier_norm())
+            .max(self.settings.penalty_margin * self.multiplier_norm(linear_violated))
             .max(self.settings.penalty_min);
         let nu = self.penalty;
-        let eval0 = ocp.evaluate(it, reference);
         let phi0 = eval0.cost + nu * eval0.violation;
         // Directional derivative of φ along the QP step (N&W eq. 18.29).
         let slope = self.cost_slope() - nu * eval0.violation;
         let mut alpha = 1.0;
         let mut eval = eval0;
         let mut soc_taken = false;
+        let mut lost = report.particles_lost;
         for attempt in 0..=self.settings.max_backtracks {
             ocp.apply_step(it, &self.sol, alpha, &mut self.trial);
+            if shoot {
+                lost = ocp.simulate_particles(&mut self.trial, reference) as u32;
+                ocp.settle_risk_variables(&mut self.trial, reference);
+            }
             eval = ocp.evaluate(&self.trial, reference);
             let mut phi = eval.cost + nu * eval.violation;
             let armijo = |phi: f64, a: f64| {
@@ -229,6 +256,7 @@ impl<B: QpBackend> Sqp<B> {
         }
         if self.trial.is_finite() && eval.cost.is_finite() {
             it.copy_from(&self.trial);
+            report.particles_lost = lost;
         } else {
             alpha = 0.0;
             eval = eval0;
@@ -298,23 +326,40 @@ impl<B: QpBackend> Sqp<B> {
             .fold(n, |a, v| a.max(v.abs()))
     }
 
-    /// ∞-norm of all multipliers.
-    fn multiplier_norm(&self) -> f64 {
+    /// ∞-norm of the multipliers that the merit's penalty must dominate (N&W Thm. 18.2):
+    /// those of the nonlinear constraints (dynamics, hard node rows such as adhesion), and,
+    /// when `linear_too` (the iterate violates an inequality), every multiplier.
+    ///
+    /// The linear inequalities (soft track rows and their slacks, control bounds, CVaR rows,
+    /// `y, σ ≥ 0`) hold at every trial point between a feasible iterate and the QP step, so
+    /// they add no violation to the merit; their multipliers are, at a slack's bound, the
+    /// slack's own weight (100), and letting them set `ν` made the nominal defects 2000×
+    /// dearer than they are, and the line search cut every step.
+    fn multiplier_norm(&self, linear_too: bool) -> f64 {
         let s = &self.sol;
-        let vecs = s
-            .lambda_dyn
-            .iter()
-            .flat_map(|v| v.iter())
-            .chain(s.mu_u.iter().flat_map(|v| v.iter()));
-        let scalars = s
+        let dynamics = s.lambda_dyn.iter().flat_map(|v| v.iter());
+        let hard_rows = s
             .mu_node
             .iter()
-            .chain(&s.mu_cvar_plus)
+            .zip(&self.qp.node_rows)
+            .filter(|(_, row)| linear_too || row.soft_weight == 0.0)
+            .map(|(mu, _)| mu);
+        let nonlinear = dynamics
+            .chain(hard_rows)
+            .fold(0.0_f64, |a, v| a.max(v.abs()));
+        if !linear_too {
+            return nonlinear;
+        }
+        let vecs = s.mu_u.iter().flat_map(|v| v.iter());
+        let scalars = s
+            .mu_cvar_plus
+            .iter()
             .chain(&s.mu_cvar_minus)
             .chain(&s.mu_y)
             .chain(&s.mu_node_slack)
             .chain([&s.mu_sum, &s.mu_sigma]);
-        vecs.chain(scalars).fold(0.0, |a: f64, v| a.max(v.abs()))
+        vecs.chain(scalars)
+            .fold(nonlinear, |a: f64, v| a.max(v.abs()))
     }
 
     /// Gradient of the cost along the step: `gᵀΔ` (the QP's linear term is the cost gradient).

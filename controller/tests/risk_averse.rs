@@ -3,10 +3,12 @@
 //! saturation is C¹ and stays within the actuator limits.
 
 use controller::lqr::{self, LqrSettings};
-use controller::ocp::{Iterate, soft_clamp};
+use controller::ocp::{Iterate, Ocp, soft_clamp};
 use controller::planner::Planner;
 use controller::qp::VecX;
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
+use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::reference::Reference;
 use controller::risk::RiskAverse;
 use controller::rti::Rti;
 use controller::settings::MpcSettings;
@@ -163,4 +165,141 @@ fn soft_clamp_is_c1_and_within_limits() {
     }
     assert_eq!(soft_clamp(-1500.0, lo, hi, w), (-1500.0, 1.0));
     assert_eq!(soft_clamp(500.0, lo, hi, w), (0.0, 0.0));
+}
+
+/// Worst bound excess `G^i = max_k (|e^i_k − e_mid,k| − Δe_k)` of every particle [m].
+fn worst_excess(ocp: &Ocp, it: &Iterate, reference: &Reference) -> Vec<f64> {
+    let dims = *ocp.dims();
+    (1..=dims.particles)
+        .map(|i| {
+            (1..=dims.horizon)
+                .map(|k| {
+                    let rf = reference.at(ocp.s_node(it.s0, k));
+                    let (mid, half) = (0.5 * (rf.e_max + rf.e_min), 0.5 * (rf.e_max - rf.e_min));
+                    (it.x[dims.node(i, k)][ix::E] - mid).abs() - half
+                })
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect()
+}
+
+/// The sample CVaR by its definition: the mean of the `Mα` largest values, the boundary one
+/// weighted by its fraction (Rockafellar–Uryasev on an empirical distribution).
+fn cvar_by_sorting(values: &[f64], alpha: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(|a, b| b.total_cmp(a));
+    let tail = alpha * v.len() as f64;
+    let (mut left, mut sum) = (tail, 0.0);
+    for x in v {
+        let w = left.min(1.0);
+        if w <= 0.0 {
+            break;
+        }
+        sum += w * x;
+        left -= w;
+    }
+    sum / tail
+}
+
+#[test]
+fn settled_risk_variables_are_the_sample_cvar_and_satisfy_every_row() {
+    let tires = TireSets::builtin();
+    let reference = reference(&MpcSettings::default());
+    let thetas: Vec<TireParams> = std::iter::once(tires.nominal)
+        .chain(tires.mpc.iter().copied())
+        .collect();
+    let mut rng_state = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        rng_state ^= rng_state << 13;
+        rng_state ^= rng_state >> 7;
+        rng_state ^= rng_state << 17;
+        (rng_state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for alpha in [0.05, 0.1, 0.25, 0.37, 0.5, 1.0] {
+        let mut settings = MpcSettings::default();
+        settings.alpha = alpha;
+        let ocp = mpc_support::ocp(&settings, thetas.clone());
+        let dims = *ocp.dims();
+        for trial in 0..20 {
+            let mut it = Iterate::new(&dims);
+            it.s0 = 37.0 * trial as f64;
+            // Particles scattered ±8 m around the line: some inside, some far out.
+            for i in 1..=dims.particles {
+                for k in 0..=dims.horizon {
+                    it.x[dims.node(i, k)][ix::E] = 16.0 * (uniform() - 0.5);
+                }
+            }
+            ocp.settle_risk_variables(&mut it, &reference);
+            let g = worst_excess(&ocp, &it, &reference);
+            let m_alpha = dims.particles as f64 * alpha;
+            let cvar = cvar_by_sorting(&g, alpha);
+            let from_variables = it.xi + it.y.iter().sum::<f64>() / m_alpha;
+            assert!(
+                (cvar - from_variables).abs() < 1e-9,
+                "α {alpha}: CVaR {cvar} by sorting, {from_variables} from (ξ, y)"
+            );
+            assert!((it.sigma - (m_alpha * cvar).max(0.0)).abs() < 1e-9);
+            // Every CVaR row holds: y ≥ 0, G^i − ξ ≤ y^i, Mα ξ + Σ y − σ ≤ 0.
+            for (gi, yi) in g.iter().zip(&it.y) {
+                assert!(*yi >= 0.0 && gi - it.xi <= yi + 1e-12);
+            }
+            assert!(m_alpha * it.xi + it.y.iter().sum::<f64>() - it.sigma <= 1e-9);
+        }
+    }
+}
+
+#[test]
+fn converged_risk_averse_plan_meets_the_cvar_and_with_alpha_at_most_one_over_m_every_particle() {
+    // On the back straight, with turn 2 entering the horizon: the risk constraint shapes the
+    // plan but can be met (docs/mpc.md).
+    let tires = TireSets::builtin();
+    let settings = MpcSettings::default();
+    assert!(settings.alpha * tires.mpc.len() as f64 <= 1.0 + 1e-12);
+    let reference = reference(&settings);
+    let thetas: Vec<TireParams> = std::iter::once(tires.nominal)
+        .chain(tires.mpc.iter().copied())
+        .collect();
+    let x = state_at(&reference, 360.0);
+    let veh = VehicleConfig::builtin();
+    let ocp = mpc_support::ocp(&settings, thetas.clone());
+    let rti: Rti<CondensedIpm> = Rti::new(
+        ocp,
+        reference.clone(),
+        &CondensedIpmSettings::default(),
+        SqpSettings::default(),
+    )
+    .unwrap();
+    let schedules = lqr::gain_schedules(
+        &veh.chassis,
+        &reference,
+        &thetas[1..],
+        &LqrSettings::default(),
+    )
+    .unwrap();
+    let mut ra = RiskAverse::new(rti, schedules).unwrap();
+    ra.prime(&x, 300);
+    let plan = ra.plan();
+    assert!(plan.status.is_fresh(), "{:?}", plan.status);
+    assert_eq!(plan.particles_lost, 0);
+    let (ocp, it) = (ra.rti().ocp(), ra.rti().iterate());
+    let g = worst_excess(ocp, it, &reference);
+    let cvar = cvar_by_sorting(&g, settings.alpha);
+    assert!(
+        cvar <= 1e-6,
+        "CVaR {cvar} > 0 at the converged plan; G = {g:?}"
+    );
+    assert!(it.sigma <= 1e-6, "elastic slack {} in use", it.sigma);
+    // Mα ≤ 1: the CVaR is the largest excess, so no particle leaves the bounds.
+    for (i, gi) in g.iter().enumerate() {
+        assert!(
+            *gi <= 1e-6,
+            "particle {} outside the bounds by {gi} m",
+            i + 1
+        );
+    }
+    // The constraint shapes the plan: the worst particle sits within a metre of its bound.
+    assert!(
+        g.iter().fold(f64::NEG_INFINITY, |a, b| a.max(*b)) > -1.0,
+        "{g:?}"
+    );
 }

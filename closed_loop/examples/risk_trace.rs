@@ -1,0 +1,140 @@
+//! The risk-averse MPC in the lock-step loop with one line per tick of what is inside its
+//! plan: the line search's step, the particles lost in simulation, the risk variables, the
+//! worst particle's bound excess and sideslip, and the plan's speed against the reference.
+//! It is how the findings in docs/mpc.md were traced.
+//!
+//! `cargo run --release -p closed_loop --example risk_trace -- [SCENARIO] [RATE_HZ] [N] [ITERS] [ALPHA]`
+//! (defaults: wet, 20 Hz, N = 32, one SQP iteration per tick, α = 0.1).
+
+use closed_loop::{ControllerKind, ControllerSpec, RunSpec, World, run};
+use controller::lqr;
+use controller::ocp::{Ocp, Scaling};
+use controller::planner::Planner;
+use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::reference::{Reference, ReferenceFile};
+use controller::risk::RiskAverse;
+use controller::rti::{Plan, Rti};
+use model::vehicle::ix;
+use model::{NX, Scenario, TireSets, VehicleConfig};
+
+/// The risk-averse planner, printing each tick.
+struct Traced {
+    inner: RiskAverse<CondensedIpm>,
+    reference: Reference,
+}
+
+impl Traced {
+    fn print(&self, state: &[f64; NX]) {
+        let rti = self.inner.rti();
+        let (it, plan, dims) = (rti.iterate(), rti.plan(), *rti.ocp().dims());
+        let (n, ds) = (dims.horizon, rti.ocp().settings().ds_m);
+        let (mut worst, mut who, mut beta) = (f64::NEG_INFINITY, 0, 0.0_f64);
+        for i in 1..=dims.particles {
+            for k in 1..=n {
+                let rf = self.reference.at(it.s0 + k as f64 * ds);
+                let x = &it.x[dims.node(i, k)];
+                let g =
+                    (x[ix::E] - 0.5 * (rf.e_max + rf.e_min)).abs() - 0.5 * (rf.e_max - rf.e_min);
+                if g > worst {
+                    (worst, who) = (g, i);
+                }
+                beta = beta.max(x[ix::BETA].abs());
+            }
+        }
+        let v = |k: usize| it.x[dims.node(0, k)][ix::V];
+        let v_ref = |k: usize| self.reference.at(it.s0 + k as f64 * ds).x[ix::V];
+        println!(
+            "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} α {:.3} lost {} ξ {:+.2} σ {:.2} \
+             worst {:+.2} (particle {who}) |β| {:.2} | v_N {:.1} (ref {:.1}) u_0 ({:.3}, {:.0}, {:.0})",
+            state[ix::T],
+            state[ix::V],
+            state[ix::BETA],
+            state[ix::E],
+            plan.status,
+            plan.alpha,
+            plan.particles_lost,
+            it.xi,
+            it.sigma,
+            worst,
+            beta,
+            v(n),
+            v_ref(n),
+            plan.u[0][0],
+            plan.u[0][1],
+            plan.u[0][2],
+        );
+    }
+}
+
+impl Planner for Traced {
+    fn tick(&mut self, state: &[f64; NX]) -> &Plan {
+        self.inner.tick(state);
+        self.print(state);
+        self.inner.plan()
+    }
+    fn plan(&self) -> &Plan {
+        self.inner.plan()
+    }
+    fn prime(&mut self, state: &[f64; NX], iterations: usize) -> &Plan {
+        self.inner.prime(state, iterations)
+    }
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+    fn backend_name(&self) -> &'static str {
+        self.inner.backend_name()
+    }
+    fn particles(&self) -> usize {
+        self.inner.particles()
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let arg = |i: usize, default: &str| args.get(i).cloned().unwrap_or_else(|| default.into());
+    let scenario = arg(0, "wet");
+    let rate: f64 = arg(1, "20").parse()?;
+    let mut spec = ControllerSpec::new(ControllerKind::RiskAverse);
+    spec.mpc.horizon = arg(2, "32").parse()?;
+    let iterations: usize = arg(3, "1").parse()?;
+    spec.mpc.alpha = arg(4, "0.1").parse()?;
+
+    let (vehicle, tires) = (VehicleConfig::builtin(), TireSets::builtin());
+    let file = ReferenceFile::builtin();
+    let reference = file.reference("builtin", spec.mpc.planning_margin_m)?;
+    let world = World::new(
+        vehicle,
+        tires.nominal,
+        reference.clone(),
+        file.path("builtin")?,
+    );
+    let scenario = Scenario::resolve(&scenario, world.track.lap_length())?;
+    let thetas = spec.thetas(&tires)?;
+    let ocp = Ocp::new(
+        vehicle.chassis,
+        vehicle.limits,
+        thetas.clone(),
+        spec.mpc.ocp(),
+        Scaling::default(),
+    )?;
+    let mut rti: Rti<CondensedIpm> = Rti::new(
+        ocp,
+        reference.clone(),
+        &CondensedIpmSettings::default(),
+        spec.sqp,
+    )?;
+    rti.set_iterations_per_tick(iterations);
+    let schedules = lqr::gain_schedules(&vehicle.chassis, &reference, &thetas[1..], &spec.lqr)?;
+    let mut planner = Traced {
+        inner: RiskAverse::new(rti, schedules)?,
+        reference,
+    };
+    let mut run_spec = RunSpec::new(scenario, 1, rate);
+    run_spec.trace_every_ms = 0;
+    let result = run(&world, &run_spec, &mut planner)?;
+    eprintln!(
+        "outcome {:?}, laps {:?}",
+        result.outcome, result.lap_times_s
+    );
+    Ok(())
+}
