@@ -216,8 +216,10 @@ fn settled_risk_variables_are_the_sample_cvar_and_satisfy_every_row() {
         (rng_state >> 11) as f64 / (1u64 << 53) as f64
     };
     for alpha in [0.05, 0.1, 0.25, 0.37, 0.5, 1.0] {
-        let mut settings = MpcSettings::default();
-        settings.alpha = alpha;
+        let settings = MpcSettings {
+            alpha,
+            ..Default::default()
+        };
         let ocp = mpc_support::ocp(&settings, thetas.clone());
         let dims = *ocp.dims();
         for trial in 0..20 {
