@@ -44,13 +44,14 @@ impl Traced {
         let v = |k: usize| it.x[dims.node(0, k)][ix::V];
         let v_ref = |k: usize| self.reference.at(it.s0 + k as f64 * ds).x[ix::V];
         println!(
-            "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} α {:.3} lost {} ξ {:+.2} σ {:.2} \
+            "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} {:?} α {:.3} lost {} ξ {:+.2} σ {:.2} \
              worst {:+.2} (particle {who}) |β| {:.2} | v_N {:.1} (ref {:.1}) u_0 ({:.3}, {:.0}, {:.0})",
             state[ix::T],
             state[ix::V],
             state[ix::BETA],
             state[ix::E],
             plan.status,
+            plan.qp_status,
             plan.alpha,
             plan.particles_lost,
             it.xi,
