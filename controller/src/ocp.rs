@@ -357,7 +357,8 @@ impl Ocp {
     /// in the turn they grow until the QP no longer describes the particles at all.
     /// Re-simulating keeps the multiple-shooting QP of the paper but starts each tick from
     /// consistent particles. A particle whose simulation fails (Newton does not converge,
-    /// or it leaves the model's range: it spins) keeps its shifted guess from that node on.
+    /// or it leaves the model's range: it spins) is carried along with the nominal from its
+    /// last good node on.
     /// Returns the number of particles that could not be simulated to the end.
     pub fn simulate_particles(&self, it: &mut Iterate, reference: &Reference) -> usize {
         let (n, m) = (self.dims.horizon, self.dims.particles);
@@ -391,6 +392,14 @@ impl Ocp {
                 match self.solve_interval(it, i, k, &x_k, &xp_k, kappa) {
                     Some(xp) if particle_in_model_range(&it.x[idx]) => xp_k = xp,
                     _ => {
+                        // Lost: from its last good node on, carry it along with the
+                        // nominal, so that the QP never sees the diverged Newton iterate.
+                        let xn_k = it.x[self.dims.node(0, k)];
+                        for j in k + 1..=n {
+                            let xn_j = it.x[self.dims.node(0, j)];
+                            it.x[self.dims.node(i, j)] =
+                                std::array::from_fn(|r| x_k[r] + xn_j[r] - xn_k[r]);
+                        }
                         failed += 1;
                         break;
                     }

@@ -109,6 +109,9 @@ pub struct Rti<B: QpBackend> {
     shifted: Iterate,
     plan: Plan,
     initialized: bool,
+    /// Consecutive ticks whose QP failed: after one the particles restart from the nominal,
+    /// after two the whole warm start restarts from the reference.
+    failures: u32,
     /// SQP iterations per tick (1: the real-time iteration of the paper).
     iterations_per_tick: usize,
 }
@@ -131,6 +134,7 @@ impl<B: QpBackend> Rti<B> {
             sqp,
             reference,
             initialized: false,
+            failures: 0,
             iterations_per_tick: 1,
         })
     }
@@ -178,6 +182,7 @@ impl<B: QpBackend> Rti<B> {
     /// Forget the warm start; the next tick starts from the reference.
     pub fn reset(&mut self) {
         self.initialized = false;
+        self.failures = 0;
         self.plan.status = PlanStatus::Empty;
         self.sqp.reset_penalty();
     }
@@ -216,9 +221,13 @@ impl<B: QpBackend> Rti<B> {
             self.reference.at(s0).u
         };
         let horizon_m = n as f64 * ds;
-        if self.initialized && (s0 - self.it.s0) >= 0.0 && (s0 - self.it.s0) < horizon_m {
+        let in_reach = (s0 - self.it.s0) >= 0.0 && (s0 - self.it.s0) < horizon_m;
+        if self.initialized && in_reach && self.failures < 2 {
             shift(&self.ocp, &self.it, s0, &mut self.shifted);
             self.it.copy_from(&self.shifted);
+            if self.failures == 1 {
+                self.restart_particles_from_nominal();
+            }
         } else {
             self.warm_start_from_reference(s0, &x_init);
         }
@@ -240,6 +249,11 @@ impl<B: QpBackend> Rti<B> {
         for k in 0..=n {
             self.plan.x[k] = self.it.x[self.ocp.dims().node(0, k)];
         }
+        self.failures = if report.status == SqpStatus::QpFailed {
+            self.failures.saturating_add(1)
+        } else {
+            0
+        };
         self.plan.status = match report.status {
             SqpStatus::Converged => PlanStatus::Converged,
             SqpStatus::IterationLimit => PlanStatus::Updated,
@@ -254,6 +268,21 @@ impl<B: QpBackend> Rti<B> {
         self.plan.times = report.times;
         self.plan.tick_ns = start.elapsed().as_nanos() as u64;
         &self.plan
+    }
+
+    /// Every particle chain and the risk variables restart from the nominal chain (the
+    /// particles are re-simulated from it at the start of the SQP iteration): after a failed
+    /// QP, the particles are the likeliest culprits, and keeping them would fail again.
+    fn restart_particles_from_nominal(&mut self) {
+        let dims = *self.ocp.dims();
+        for i in 1..dims.chains() {
+            for k in 0..=dims.horizon {
+                self.it.x[dims.node(i, k)] = self.it.x[dims.node(0, k)];
+            }
+        }
+        self.it.xi = 0.0;
+        self.it.y.iter_mut().for_each(|y| *y = 0.0);
+        self.it.sigma = 0.0;
     }
 
     /// Initial guess along the reference from `s0`: reference states and controls, with the

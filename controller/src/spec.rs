@@ -97,12 +97,17 @@ impl FromStr for BackendKind {
     }
 }
 
+/// Seed of the samples drawn beyond Table I's ten ([`TireSets::mpc_samples`]): fixed, so
+/// that a controller with M samples is the same controller in every run, as in the paper.
+pub const SAMPLE_SEED: u64 = 0x7ab1e_1;
+
 /// Everything that defines a controller of an experiment.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerSpec {
     pub kind: ControllerKind,
     pub mpc: MpcSettings,
-    /// Risk-averse: how many of the MPC samples to use (`None`: all of them).
+    /// Risk-averse: how many samples to plan over (`None`: Table I's ten; beyond ten,
+    /// [`TireSets::mpc_samples`] draws more).
     pub samples: Option<usize>,
     pub lqr: LqrSettings,
     pub sqp: SqpSettings,
@@ -134,15 +139,10 @@ impl ControllerSpec {
             }
             ControllerKind::RiskAverse => {
                 let m = self.samples.unwrap_or(tires.mpc.len());
-                if m == 0 || m > tires.mpc.len() {
-                    return Err(BuildError::SampleCount {
-                        asked: m,
-                        available: tires.mpc.len(),
-                    });
-                }
-                std::iter::once(tires.nominal)
-                    .chain(tires.mpc[..m].iter().copied())
-                    .collect()
+                let samples = tires
+                    .mpc_samples(m, SAMPLE_SEED)
+                    .ok_or(BuildError::SampleCount { asked: m })?;
+                std::iter::once(tires.nominal).chain(samples).collect()
             }
         })
     }
@@ -153,8 +153,11 @@ impl ControllerSpec {
 pub enum BuildError {
     #[error("the tire sets hold no samples")]
     NoSamples,
-    #[error("asked for {asked} risk-averse samples; the tire sets hold {available}")]
-    SampleCount { asked: usize, available: usize },
+    #[error(
+        "asked for {asked} risk-averse samples; M must be in 1..={}",
+        model::MAX_MPC_SAMPLES
+    )]
+    SampleCount { asked: usize },
     #[error(transparent)]
     Settings(#[from] SettingsError),
     #[error("controller setup: {0}")]

@@ -192,6 +192,19 @@ fn invalid_and_infeasible_states_keep_the_last_plan() {
         (plan.s0 - 63.0).abs() < 1e-12,
         "the held plan is shifted to the new s0"
     );
+    // Back on the line, the failed RTI plans again (it restarts its warm start after
+    // repeated failures instead of holding a stale plan).
+    let mut recovered = false;
+    for (j, s) in [66.0, 69.0].into_iter().enumerate() {
+        let mut back = good;
+        back[ix::T] = s;
+        if hard.tick(&back).status.is_fresh() {
+            recovered = true;
+            assert!(j <= 1);
+            break;
+        }
+    }
+    assert!(recovered, "no fresh plan two ticks after the failure");
     // With the default soft bounds the same state gets a fresh plan that steers back.
     let plan = rti.tick(&wide);
     assert!(plan.status.is_fresh(), "{:?}", plan.status);

@@ -11,7 +11,7 @@ pub mod trapezoid;
 pub mod vehicle;
 
 pub use config::{ConfigError, VehicleConfig};
-pub use params::{ActuatorLimits, Range, TireParams, TireSets, Vehicle};
+pub use params::{ActuatorLimits, MAX_MPC_SAMPLES, Range, TireParams, TireSets, Vehicle};
 pub use scenario::{Patch, Scenario};
 pub use track::{Path, Pose, Projection, Segment, Track};
 pub use vehicle::{NU, NX};

@@ -144,6 +144,10 @@ impl TireParams {
     }
 }
 
+/// Most risk-averse samples [`TireSets::mpc_samples`] gives (ten times the paper's
+/// largest problem, M = 20 in its future work, and the benchmarks' M = 200).
+pub const MAX_MPC_SAMPLES: usize = 200;
+
 /// The tire parameter sets of the paper's Table I.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -154,4 +158,79 @@ pub struct TireSets {
     pub analysis: Vec<TireParams>,
     /// Table I bottom: the samples of the risk-averse MPC (paper §VI).
     pub mpc: Vec<TireParams>,
+}
+
+impl TireSets {
+    /// `m` samples for the risk-averse MPC: the Table I samples in order while they last,
+    /// then draws (seeded, reproducible) from the box the Table I samples span — `μ_f = μ_r`
+    /// uniform over their friction range, `C_f` and `C_r` uniform over their stiffness
+    /// ranges, independently — so that M = 1 … 200 runs without a new config file while the
+    /// first ten stay the paper's. `None` when `m` is 0 or above [`MAX_MPC_SAMPLES`].
+    pub fn mpc_samples(&self, m: usize, seed: u64) -> Option<Vec<TireParams>> {
+        use rand::rngs::StdRng;
+        use rand::{RngExt, SeedableRng};
+        if m == 0 || m > MAX_MPC_SAMPLES || self.mpc.is_empty() {
+            return None;
+        }
+        let range = |f: fn(&TireParams) -> f64| {
+            let lo = self.mpc.iter().map(f).fold(f64::INFINITY, f64::min);
+            let hi = self.mpc.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+            (lo, hi)
+        };
+        let mu = range(|t| t.mu_f.min(t.mu_r));
+        let (c_f, c_r) = (range(|t| t.c_f), range(|t| t.c_r));
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut draw = |(lo, hi): (f64, f64)| {
+            if hi > lo {
+                rng.random_range(lo..=hi)
+            } else {
+                lo
+            }
+        };
+        let mut out: Vec<TireParams> = self.mpc.iter().copied().take(m).collect();
+        while out.len() < m {
+            let mu = draw(mu);
+            let (f, r) = (draw(c_f), draw(c_r));
+            out.push(TireParams::new(mu, mu, f, r));
+        }
+        Some(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mpc_samples_start_with_table_one_and_stay_in_its_box() {
+        let sets = TireSets::builtin();
+        let m = MAX_MPC_SAMPLES;
+        let s = sets.mpc_samples(m, 7).unwrap();
+        assert_eq!(s.len(), m);
+        assert_eq!(&s[..sets.mpc.len()], &sets.mpc[..]);
+        let lo = |f: fn(&TireParams) -> f64| sets.mpc.iter().map(f).fold(f64::INFINITY, f64::min);
+        let hi =
+            |f: fn(&TireParams) -> f64| sets.mpc.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+        for t in &s[sets.mpc.len()..] {
+            assert_eq!(t.mu_f, t.mu_r);
+            assert!((lo(|t| t.mu_f)..=hi(|t| t.mu_f)).contains(&t.mu_f), "{t:?}");
+            assert!((lo(|t| t.c_f)..=hi(|t| t.c_f)).contains(&t.c_f), "{t:?}");
+            assert!((lo(|t| t.c_r)..=hi(|t| t.c_r)).contains(&t.c_r), "{t:?}");
+        }
+        // Spread over the box, not one point: the draws' friction spans most of the range.
+        let mus: Vec<f64> = s[sets.mpc.len()..].iter().map(|t| t.mu_f).collect();
+        let spread = mus.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - mus.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(
+            spread > 0.8 * (hi(|t| t.mu_f) - lo(|t| t.mu_f)),
+            "spread {spread}"
+        );
+        // Reproducible per seed, different across seeds.
+        assert_eq!(sets.mpc_samples(m, 7).unwrap(), s);
+        assert_ne!(sets.mpc_samples(m, 8).unwrap(), s);
+        // Fewer than ten: a prefix of Table I.
+        assert_eq!(sets.mpc_samples(3, 7).unwrap(), sets.mpc[..3].to_vec());
+        assert!(sets.mpc_samples(0, 7).is_none());
+        assert!(sets.mpc_samples(m + 1, 7).is_none());
+    }
 }
