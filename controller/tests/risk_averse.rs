@@ -10,7 +10,7 @@ use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
 use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
 use controller::reference::Reference;
 use controller::risk::RiskAverse;
-use controller::rti::Rti;
+use controller::rti::{PlanStatus, Rti};
 use controller::settings::MpcSettings;
 use controller::sqp::SqpSettings;
 use model::vehicle::ix;
@@ -304,4 +304,56 @@ fn converged_risk_averse_plan_meets_the_cvar_and_with_alpha_at_most_one_over_m_e
         g.iter().fold(f64::NEG_INFINITY, |a, b| a.max(*b)) > -1.0,
         "{g:?}"
     );
+}
+
+#[test]
+fn an_infeasible_risk_constraint_is_a_status_and_keeps_the_last_plan() {
+    // With the hard CVaR (no elastic slack) the particles must start inside the bounds at
+    // node 1; from 8 m outside the line's bounds no plan can have them there.
+    let tires = TireSets::builtin();
+    let settings = MpcSettings {
+        cvar_slack_weight: 0.0,
+        ..Default::default()
+    };
+    let reference = reference(&settings);
+    let thetas: Vec<TireParams> = std::iter::once(tires.nominal)
+        .chain(tires.mpc[..3].iter().copied())
+        .collect();
+    let veh = VehicleConfig::builtin();
+    let rti: Rti<CondensedIpm> = Rti::new(
+        mpc_support::ocp(&settings, thetas.clone()),
+        reference.clone(),
+        &CondensedIpmSettings::default(),
+        SqpSettings::default(),
+    )
+    .unwrap();
+    let schedules = lqr::gain_schedules(
+        &veh.chassis,
+        &reference,
+        &thetas[1..],
+        &LqrSettings::default(),
+    )
+    .unwrap();
+    let mut ra = RiskAverse::new(rti, schedules).unwrap();
+    let good = state_at(&reference, 60.0);
+    assert!(ra.prime(&good, 30).status.is_fresh());
+    let before = ra.plan().clone();
+    let mut wide = good;
+    wide[ix::E] = -8.0;
+    wide[ix::T] = 61.5;
+    let plan = ra.tick(&wide);
+    assert_eq!(
+        plan.status,
+        PlanStatus::HeldQpFailed,
+        "{:?}",
+        plan.qp_status
+    );
+    assert!(plan.u.iter().flatten().all(|v| v.is_finite()));
+    // The last plan stays in force, shifted to the new s0 (resampled on the shifted grid).
+    assert!((plan.s0 - 61.5).abs() < 1e-12);
+    for s in [63.0, 70.0, 90.0] {
+        let (a, b) = (plan.control_at(s), before.control_at(s));
+        assert!((a[0] - b[0]).abs() < 0.02, "steering at {s}: {} vs {}", a[0], b[0]);
+        assert!((a[1] - b[1]).abs() < 200.0, "torque at {s}: {} vs {}", a[1], b[1]);
+    }
 }
