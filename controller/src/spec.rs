@@ -99,7 +99,7 @@ impl FromStr for BackendKind {
 
 /// Seed of the samples drawn beyond Table I's ten ([`TireSets::mpc_samples`]): fixed, so
 /// that a controller with M samples is the same controller in every run, as in the paper.
-pub const SAMPLE_SEED: u64 = 0x7ab1e_1;
+pub const SAMPLE_SEED: u64 = 0x5eed_7ab1;
 
 /// Everything that defines a controller of an experiment.
 #[derive(Clone, Debug, PartialEq)]
