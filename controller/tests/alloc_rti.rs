@@ -115,7 +115,10 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100() {
             }
             fresh
         });
-        assert!(2 * fresh >= ticks, "M = {m}: only {fresh} of {ticks} ticks planned");
+        assert!(
+            2 * fresh >= ticks,
+            "M = {m}: only {fresh} of {ticks} ticks planned"
+        );
         assert_eq!(
             allocations, 0,
             "M = {m}: {allocations} allocations in {ticks} ticks"

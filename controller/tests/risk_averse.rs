@@ -353,7 +353,17 @@ fn an_infeasible_risk_constraint_is_a_status_and_keeps_the_last_plan() {
     assert!((plan.s0 - 61.5).abs() < 1e-12);
     for s in [63.0, 70.0, 90.0] {
         let (a, b) = (plan.control_at(s), before.control_at(s));
-        assert!((a[0] - b[0]).abs() < 0.02, "steering at {s}: {} vs {}", a[0], b[0]);
-        assert!((a[1] - b[1]).abs() < 200.0, "torque at {s}: {} vs {}", a[1], b[1]);
+        assert!(
+            (a[0] - b[0]).abs() < 0.02,
+            "steering at {s}: {} vs {}",
+            a[0],
+            b[0]
+        );
+        assert!(
+            (a[1] - b[1]).abs() < 200.0,
+            "torque at {s}: {} vs {}",
+            a[1],
+            b[1]
+        );
     }
 }
