@@ -15,6 +15,7 @@
 //! the policies and [`ActuatorSettings`] for the thresholds and their defaults.
 
 mod actuator;
+pub mod process;
 mod settings;
 
 pub use actuator::{Actuator, ActuatorStats, PlanReject, Tick, control_at};

@@ -49,6 +49,37 @@ unsafe impl GlobalAlloc for Counting {
     }
 }
 
+/// The allocator `A`, counting allocations per thread like [`Counting`] (e.g. over a pool
+/// allocator): `static GLOBAL: CountingOver<MyAlloc> = CountingOver(MyAlloc::new());`.
+pub struct CountingOver<A>(pub A);
+
+// SAFETY: every call is forwarded unchanged to `A`; counting touches only a thread-local
+// `Cell`.
+unsafe impl<A: GlobalAlloc> GlobalAlloc for CountingOver<A> {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { self.0.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: forwarded with the caller's layout.
+        unsafe { self.0.alloc_zeroed(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `A` with this layout.
+        unsafe { self.0.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        bump();
+        // SAFETY: `ptr` came from `A` with this layout.
+        unsafe { self.0.realloc(ptr, layout, new_size) }
+    }
+}
+
 /// Allocations made so far on this thread.
 pub fn so_far() -> usize {
     ALLOCATIONS.with(Cell::get)

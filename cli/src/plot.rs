@@ -83,6 +83,8 @@ pub struct Series {
     pub color: Option<RGBColor>,
     /// Line width in pixels.
     pub width: u32,
+    /// Also mark every point with a dot (for sparse data such as a sweep's grid).
+    pub markers: bool,
 }
 
 impl Series {
@@ -94,6 +96,7 @@ impl Series {
             dashed: false,
             color: None,
             width: 2,
+            markers: false,
         }
     }
 
@@ -106,6 +109,12 @@ impl Series {
     /// Draw the line in `color` instead of the palette's.
     pub fn color(mut self, color: RGBColor) -> Self {
         self.color = Some(color);
+        self
+    }
+
+    /// Mark every point with a dot.
+    pub fn markers(mut self) -> Self {
+        self.markers = true;
         self
     }
 
@@ -278,6 +287,16 @@ impl LineChart {
                 filled: false,
                 stroke_width: s.width,
             };
+            if s.markers {
+                let r = (4.0 * unit).round().max(3.0) as i32;
+                let dots = s
+                    .points
+                    .iter()
+                    .filter(|p| p.0.is_finite() && p.1.is_finite());
+                chart
+                    .draw_series(dots.map(|&p| Circle::new(p, r, style.filled())))
+                    .map_err(e)?;
+            }
             // A non-finite point breaks the line into pieces rather than poisoning the chart.
             let mut pieces: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
             for &p in &s.points {

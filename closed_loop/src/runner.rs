@@ -5,10 +5,13 @@
 //! configuration and seed (with a fixed compute delay). The estimator and the actuator are
 //! the same library code the `estimator_bridge` and `actuator_bridge` processes run.
 
+use crate::faults::{FaultError, FaultPlan, FaultReport, Injector, InsFate, TickFate};
+use crate::metrics::Extremes;
 use actuator_bridge::{Actuator, ActuatorSettings};
 use controller::planner::Planner;
 use controller::qp::QpStatus;
 use controller::reference::Reference;
+use controller::rti::PlanStatus;
 use controller::wire;
 use estimator_bridge::{Estimator, EstimatorSettings};
 use model::scenario::Scenario;
@@ -16,8 +19,8 @@ use model::track::{Path, Track};
 use model::vehicle::ix;
 use model::{TireParams, VehicleConfig};
 use plant::{CarState, Command, Ins, InsNoise, Plant, PlantSettings, Status};
-use serde::Serialize;
-use shared_types::{ActuatorCommand, CommandMode, VehicleState};
+use serde::{Deserialize, Serialize};
+use shared_types::{ActuatorCommand, CommandMode, StateValidity, VehicleState};
 
 /// Default start: the beginning of the back straight on the racing line [m].
 pub const DEFAULT_START_S_M: f64 = 290.0;
@@ -59,6 +62,9 @@ pub struct RunSpec {
     pub trace_every_ms: u32,
     /// SQP iterations that converge the first plan before the clock starts.
     pub prime_iterations: usize,
+    /// Faults to inject (default: none, the normal path). With any fault the controller
+    /// ticks as the controller process does: only on a new state flagged `Valid`.
+    pub faults: FaultPlan,
 }
 
 impl RunSpec {
@@ -78,12 +84,13 @@ impl RunSpec {
             max_time_s: 120.0,
             trace_every_ms: 10,
             prime_iterations: 100,
+            faults: FaultPlan::none(),
         }
     }
 }
 
 /// How a run ended, and where (centerline `s` [m], time [s]).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "outcome", rename_all = "snake_case")]
 pub enum Outcome {
     Completed,
@@ -213,6 +220,8 @@ pub enum RunError {
     Actuator(actuator_bridge::SettingsError),
     #[error("run settings: {0}")]
     Spec(&'static str),
+    #[error(transparent)]
+    Faults(#[from] FaultError),
 }
 
 /// The fixed parts of every run: vehicle, θ̄, track and the reference path.
@@ -270,6 +279,16 @@ pub fn run(
     spec: &RunSpec,
     planner: &mut dyn Planner,
 ) -> Result<RunResult, RunError> {
+    run_with_faults(world, spec, planner).map(|(r, _)| r)
+}
+
+/// [`run`], with what the run's faults ([`RunSpec::faults`]) did ([`FaultReport`]; all
+/// zero without faults).
+pub fn run_with_faults(
+    world: &World,
+    spec: &RunSpec,
+    planner: &mut dyn Planner,
+) -> Result<(RunResult, FaultReport), RunError> {
     const STEP_NS: u64 = 1_000_000;
     if spec.controller_period_ns == 0
         || !spec.controller_period_ns.is_multiple_of(STEP_NS)
@@ -293,6 +312,7 @@ pub fn run(
             "INS noise and the speed offset must be finite (noise ≥ 0)",
         ));
     }
+    let mut faults = Injector::new(&spec.faults, world.track.lap_length())?;
     let settings = PlantSettings::default();
     let mut plant = Plant::new(
         &world.vehicle,
@@ -324,6 +344,9 @@ pub fn run(
     let mut state = VehicleState::default();
     let mut have_state = false;
     let mut state_seq = 0;
+    // Fault path only: the state came from an altered sample; the state seq last ticked on.
+    let mut state_tainted = false;
+    let mut ticked_seq = 0;
     let mut plan_msg = blank_plan();
     let mut pending: Option<(u64, shared_types::Plan)> = None;
     let mut plan_seq = 0;
@@ -356,20 +379,58 @@ pub fn run(
         trace: Vec::new(),
     };
     // Crossings of the start line: the first ends the out-lap, each later one a flying lap.
+    let mut extremes = Extremes::new();
     let mut crossings = 0;
     let mut lap_start = f64::NAN;
     let max_steps = (spec.max_time_s * 1000.0).ceil() as u64;
     for step in 0..max_steps {
         let now = step * STEP_NS;
+        let mut extra_delay = 0;
+        if faults.is_active() {
+            faults.observe(now, plant.s_unwrapped());
+        }
         if now.is_multiple_of(spec.ins_period_ns) {
-            let sample = ins.sample(plant.state(), now);
-            if estimator.step(&sample, &mut state).is_ok() {
-                have_state = true;
-                state_seq = state.header.seq;
+            let mut sample = ins.sample(plant.state(), now);
+            let fate = if faults.is_active() {
+                faults.ins(now, &mut sample)
+            } else {
+                InsFate::Clean
+            };
+            if fate != InsFate::Dropped {
+                if estimator.step(&sample, &mut state).is_ok() {
+                    have_state = true;
+                    state_seq = state.header.seq;
+                    state_tainted = fate == InsFate::Corrupted;
+                    faults.report.corrupted_accepted += state_tainted as u64;
+                } else {
+                    faults.report.states_rejected += 1;
+                }
             }
         }
-        if now.is_multiple_of(spec.controller_period_ns) && have_state {
+        let mut due = now.is_multiple_of(spec.controller_period_ns) && have_state;
+        if due && faults.is_active() {
+            let valid = state.validate().is_ok() && state.validity == StateValidity::Valid.as_u8();
+            due = valid && state.header.seq != ticked_seq;
+            if due {
+                match faults.tick(now) {
+                    TickFate::Run { extra_ns } => extra_delay = extra_ns,
+                    TickFate::Restart => {
+                        planner.reset();
+                        planner.prime(&state.to_array(), spec.prime_iterations);
+                    }
+                    TickFate::Drop | TickFate::Busy => due = false,
+                }
+            }
+            if due {
+                ticked_seq = state.header.seq;
+                faults.report.plans_from_invalid += state_tainted as u64;
+            }
+        }
+        if due {
             let plan = planner.tick(&state.to_array());
+            if plan.status == PlanStatus::HeldInvalidState {
+                faults.report.planner_held_invalid += 1;
+            }
             tick_ns.push(plan.tick_ns);
             lin_ns.push(plan.times.linearize_ns);
             qp_ns.push(plan.times.solve_ns);
@@ -388,7 +449,7 @@ pub fn run(
             let delay = match spec.compute_delay {
                 ComputeDelay::Fixed(d) => d,
                 ComputeDelay::Measured => plan.tick_ns.div_ceil(STEP_NS) * STEP_NS,
-            };
+            } + extra_delay;
             if wire::write_plan(
                 plan,
                 plan_seq,
@@ -417,6 +478,15 @@ pub fn run(
             Ok(CommandMode::Fallback) | Ok(CommandMode::NoPlan) => result.fallback_s += 1e-3,
             _ => {}
         }
+        if faults.is_active() {
+            let end = faults.fault_end_s();
+            if end != faults.report.fault_end_s {
+                // A later window moved the end: recovery is measured from the new one.
+                faults.report.fault_end_s = end;
+                faults.report.time_to_recover_s = None;
+            }
+            observe_mode(&mut faults.report, cmd.mode().ok(), now);
+        }
         plant.step(&Command {
             delta_rad: cmd.delta_rad,
             tau_comb_r_nm: cmd.tau_comb_r_nm,
@@ -425,11 +495,7 @@ pub fn run(
 
         let car = *plant.state();
         let f = plant.frenet();
-        result.top_speed_mps = result.top_speed_mps.max(car.v);
-        result.max_abs_beta_rad = result.max_abs_beta_rad.max(car.beta.abs());
-        result.min_margin_m = result
-            .min_margin_m
-            .min(world.track.half_width_m - f.n.abs());
+        extremes.observe(car.v, car.beta, f.n, world.track.half_width_m);
         if spec.trace_every_ms > 0 && step % spec.trace_every_ms as u64 == 0 {
             trace.push(TraceSample {
                 t_s: plant.time_s(),
@@ -479,6 +545,9 @@ pub fn run(
         }
     }
     result.time_s = plant.time_s();
+    result.top_speed_mps = extremes.top_speed_mps;
+    result.min_margin_m = extremes.min_margin_m;
+    result.max_abs_beta_rad = extremes.max_abs_beta_rad;
     tick_ns.sort_unstable();
     result.ticks = TickStats {
         ticks: tick_ns.len() as u64,
@@ -499,7 +568,36 @@ pub fn run(
         },
     };
     result.trace = trace;
-    Ok(result)
+    faults.report.fault_end_s = faults.fault_end_s();
+    faults.report.final_speed_mps = plant.state().v;
+    Ok((result, faults.report))
+}
+
+/// Fold the actuator's mode at `now_ns` into `report`: the first `Fallback` after the fault's
+/// start, the first `Tracking` at or after its end.
+fn observe_mode(report: &mut FaultReport, mode: Option<CommandMode>, now_ns: u64) {
+    let t = now_ns as f64 * 1e-9;
+    let Some(start) = report.fault_start_s.filter(|&s| t >= s) else {
+        return;
+    };
+    match mode {
+        Some(CommandMode::Stale) => report.went_stale = true,
+        Some(CommandMode::Fallback) => {
+            report.went_fallback = true;
+            if report.time_to_fallback_s.is_none() {
+                report.time_to_fallback_s = Some(t - start);
+            }
+        }
+        Some(CommandMode::Tracking) => {
+            if let Some(end) = report.fault_end_s
+                && t >= end
+                && report.time_to_recover_s.is_none()
+            {
+                report.time_to_recover_s = Some(t - end);
+            }
+        }
+        _ => {}
+    }
 }
 
 /// An empty plan message to write into.

@@ -2,9 +2,11 @@
 //! structured QP (`ocp`), the QP backends (`qp`), sequential quadratic programming (`sqp`) and
 //! the reference it plans against (`reference`).
 
+pub mod analysis;
 pub mod lqr;
 pub mod ocp;
 pub mod planner;
+pub mod process;
 pub mod qp;
 pub mod racing_line;
 pub mod reference;

@@ -956,7 +956,7 @@ impl Ocp {
 /// model divides by `v`) and not spun (`|β|, |Δφ| < 1.5 rad`). Wheelspeed is not checked: the
 /// model's signed brake torque can drive a locked wheel backwards on low grip (its tire force
 /// is saturated then, so the chassis motion stays meaningful).
-fn particle_in_model_range(x: &[f64; NX]) -> bool {
+pub fn particle_in_model_range(x: &[f64; NX]) -> bool {
     x.iter().all(|v| v.is_finite())
         && x[ix::V] >= 1.0
         && x[ix::BETA].abs() < 1.5

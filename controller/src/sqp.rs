@@ -183,16 +183,20 @@ impl<B: QpBackend> Sqp<B> {
             return report;
         }
         let t = Instant::now();
+        let span = tracing::info_span!("sqp.linearize").entered();
         let shoot = self.settings.shoot_particles && ocp.dims().particles > 0;
         if shoot {
             report.particles_lost = ocp.simulate_particles(it, reference) as u32;
             ocp.settle_risk_variables(it, reference);
         }
         ocp.linearize(it, reference, &mut self.qp);
+        drop(span);
         times.linearize_ns = elapsed_ns(t);
 
         let t = Instant::now();
+        let span = tracing::info_span!("sqp.qp_solve").entered();
         let qp_status = self.backend.solve(&self.qp, &mut self.sol);
+        drop(span);
         times.solve_ns = elapsed_ns(t);
         report.qp_status = qp_status;
         report.qp_iterations = self.sol.iterations;
@@ -204,6 +208,7 @@ impl<B: QpBackend> Sqp<B> {
         }
 
         let t = Instant::now();
+        let _span = tracing::info_span!("sqp.line_search").entered();
         let step_norm = self.step_norm();
         let eval0 = ocp.evaluate(it, reference);
         let linear_violated = eval0.max_infeasibility > self.settings.tol_feasibility;

@@ -10,9 +10,11 @@
 //! samples that are non-finite, out of order, implausible or jumping, keeps `s` unwrapped over
 //! laps, and flags staleness. It implements [`shared_types::rt::Task`]; nothing in `step`
 //! allocates. See [`Estimator`] for the policies and [`EstimatorSettings`] for the limits and
-//! their defaults.
+//! their defaults. [`process`] holds the loop of the `estimator_bridge` process over iceoryx2
+//! (`src/main.rs` is its binary).
 
 mod estimator;
+pub mod process;
 mod settings;
 
 pub use estimator::{Estimator, EstimatorStats, Quantity, REQUIRED_GROUPS, Reject};

@@ -168,6 +168,21 @@ impl Scenario {
         Ok(())
     }
 
+    /// The same scenario with every patch's friction `μ_f, μ_r` multiplied by `scale` [-]
+    /// (stiffnesses kept): how an experiment perturbs a wet patch between runs. The result is
+    /// validated, so a scale that takes a μ out of its range is an error naming the patch.
+    pub fn with_patch_mu_scale(&self, scale: f64, lap_length: f64) -> Result<Self, ConfigError> {
+        let v = Validator::new(&self.name);
+        v.positive("(patch μ scale)", scale)?;
+        let mut out = self.clone();
+        for p in &mut out.patches {
+            p.theta.mu_f *= scale;
+            p.theta.mu_r *= scale;
+        }
+        out.validate(&self.name, lap_length)?;
+        Ok(out)
+    }
+
     /// The plant's θ at centerline arc length `s_centerline` [m] (any value; wrapped on a lap
     /// of `lap_length` [m]): the patch's θ on a patch, `nominal` elsewhere. Does not allocate.
     pub fn theta_at(&self, s_centerline: f64, nominal: &TireParams, lap_length: f64) -> TireParams {
@@ -265,6 +280,28 @@ mod tests {
         let ok = second.replace("10.0", "15.5").replace("20.0", "30.0");
         let s = Scenario::from_toml("ok.toml", &format!("{WET_TOML}{ok}"), OVAL_LAP_M).unwrap();
         assert_eq!(s.patches.len(), 2);
+    }
+
+    #[test]
+    fn patch_mu_scale_changes_only_the_patches_friction() {
+        let wet = Scenario::resolve("wet", OVAL_LAP_M).unwrap();
+        let scaled = wet.with_patch_mu_scale(0.72 / 0.75, OVAL_LAP_M).unwrap();
+        let (a, b) = (wet.patches[0], scaled.patches[0]);
+        assert!((b.theta.mu_f - 0.72).abs() < 1e-12 && (b.theta.mu_r - 0.72).abs() < 1e-12);
+        assert_eq!((b.theta.c_f, b.theta.c_r), (a.theta.c_f, a.theta.c_r));
+        assert_eq!((b.s_start_m, b.s_end_m), (a.s_start_m, a.s_end_m));
+        let dry = Scenario::resolve("dry", OVAL_LAP_M).unwrap();
+        assert_eq!(dry.with_patch_mu_scale(1.04, OVAL_LAP_M).unwrap(), dry);
+        let e = wet
+            .with_patch_mu_scale(3.0, OVAL_LAP_M)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("patches[0].mu_f"), "{e}");
+        let e = wet
+            .with_patch_mu_scale(f64::NAN, OVAL_LAP_M)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("μ scale"), "{e}");
     }
 
     #[test]

@@ -171,7 +171,7 @@ impl Default for ServiceNames {
 /// that explicitly asks for more than that fails to open it
 /// (`DoesNotSupportRequestedAmountOf...`). Processes start in any order, so all of them must
 /// ask for the same: open services through [`ServiceNames::open_or_create`], which applies
-/// [`ServiceLimits::RAMP`].
+/// [`ServiceLimits::for_kind`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ServiceLimits {
     /// Publishers per service: the producer, plus one for a harness injecting messages.
@@ -194,11 +194,27 @@ impl ServiceLimits {
         max_nodes: 16,
         subscriber_max_buffer_size: 8,
     };
+
+    /// The limits of the `health` service, on which every process publishes (four processes,
+    /// a supervisor and a harness): [`ServiceLimits::RAMP`] with 8 publishers.
+    pub const HEALTH: Self = Self {
+        max_publishers: 8,
+        ..Self::RAMP
+    };
+
+    /// The limits of the service `kind`: [`ServiceLimits::HEALTH`] for
+    /// [`ServiceKind::Health`], [`ServiceLimits::RAMP`] for the others.
+    pub const fn for_kind(kind: ServiceKind) -> Self {
+        match kind {
+            ServiceKind::Health => Self::HEALTH,
+            _ => Self::RAMP,
+        }
+    }
 }
 
 impl ServiceNames {
     /// Opens the publish–subscribe service of message type `M` (creating it if no process has
-    /// yet) with [`ServiceLimits::RAMP`], on any iceoryx2 service type (`ipc::Service` between
+    /// yet) with [`ServiceLimits::for_kind`] of its service, on any iceoryx2 service type (`ipc::Service` between
     /// processes). Allocates: call it at start-up, not in a loop.
     ///
     /// ```no_run
@@ -222,7 +238,7 @@ impl ServiceNames {
         &self,
         node: &Node<S>,
     ) -> Result<PortFactory<S, M, ()>, PublishSubscribeOpenOrCreateError> {
-        let limits = ServiceLimits::RAMP;
+        let limits = ServiceLimits::for_kind(M::SERVICE);
         node.service_builder(self.get(M::SERVICE))
             .publish_subscribe::<M>()
             .max_publishers(limits.max_publishers)

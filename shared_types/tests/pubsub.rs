@@ -47,7 +47,7 @@ fn round_trip<M: Message + PartialEq>(test: &str, msgs: [M; 3]) {
         .service_builder(names.get(M::SERVICE))
         .publish_subscribe::<M>()
         .subscriber_max_buffer_size(8)
-        .max_publishers(2)
+        .max_publishers(ServiceLimits::for_kind(M::SERVICE).max_publishers)
         .max_subscribers(8)
         .max_nodes(16)
         .create()
@@ -168,6 +168,7 @@ fn limits_must_agree() {
     let _small = node
         .service_builder(&names.health)
         .publish_subscribe::<Health>()
+        .max_publishers(ServiceLimits::HEALTH.max_publishers)
         .max_subscribers(1)
         .create()
         .unwrap();
@@ -185,4 +186,10 @@ fn limits_must_agree() {
     let second = names.open_or_create::<Health, _>(&node).unwrap();
     assert_eq!(first.name(), second.name());
     assert_eq!(ServiceLimits::RAMP.max_subscribers, 8);
+    // Every process publishes health.
+    assert_eq!(ServiceLimits::HEALTH.max_publishers, 8);
+    assert_eq!(
+        ServiceLimits::for_kind(shared_types::ServiceKind::Plan),
+        ServiceLimits::RAMP
+    );
 }

@@ -1,15 +1,16 @@
 //! `ramp bench`: tick latency of a controller over a closed-loop lap, in process.
 
 use anyhow::Context;
+use closed_loop::experiment::Lab;
+use closed_loop::shadow::Shadow;
 use closed_loop::{
-    BackendKind, ControllerKind, ControllerSpec, Percentiles, RunSpec, World, controllers, run,
+    BackendKind, ControllerKind, ControllerSpec, Percentiles, RunSpec, controllers, run,
 };
-use controller::reference::ReferenceFile;
-use model::TireSets;
 use model::scenario::Scenario;
 use serde::Serialize;
 
 use crate::cmd::args::VehicleArg;
+use crate::plot::{LineChart, Series};
 
 /// Measure tick latency (p50/p99/max) and where it goes over closed-loop laps on the plant.
 #[derive(Debug, clap::Args)]
@@ -35,6 +36,19 @@ pub struct Args {
     /// QP backend: condensed-ipm (default) or clarabel.
     #[arg(long, default_value = "condensed-ipm")]
     pub backend: String,
+    /// Shadow mode: the nominal MPC drives the car at 100 Hz and the controller under test
+    /// plans on the same states at its own rate, measured but not applied — a whole lap of
+    /// realistic states whatever that controller would do with them.
+    #[arg(long)]
+    pub shadow: bool,
+    /// Latency against M: run the risk-averse MPC in shadow mode once per sample count
+    /// (comma-separated, each in 1..=200) and write a table, `bench_samples.json` and a plot
+    /// to `--out`.
+    #[arg(long, value_delimiter = ',')]
+    pub samples_sweep: Vec<usize>,
+    /// Directory for the sweep's table, JSON and plot.
+    #[arg(long, default_value = "out")]
+    pub out: std::path::PathBuf,
     #[command(flatten)]
     pub vehicle: VehicleArg,
 }
@@ -44,6 +58,8 @@ pub struct Args {
 pub struct Report {
     pub controller: String,
     pub backend: String,
+    /// Whether the controller ran in shadow mode (the nominal MPC drove).
+    pub shadow: bool,
     pub samples: usize,
     pub horizon: usize,
     pub rate_hz: f64,
@@ -63,18 +79,12 @@ pub struct Report {
 pub fn measure(args: &Args) -> anyhow::Result<Report> {
     let kind: ControllerKind = args.controller.parse()?;
     let backend: BackendKind = args.backend.parse()?;
-    let vehicle = args.vehicle.load()?;
-    let tires = TireSets::builtin();
+    let lab = Lab::builtin(args.vehicle.load()?)?;
+    let world = &lab.world;
     let mut spec = ControllerSpec::new(kind);
     spec.samples = args.samples;
     spec.backend = backend;
-    let file = ReferenceFile::builtin();
-    let reference = file.reference(
-        "config/reference/racing_line.json",
-        spec.mpc.planning_margin_m,
-    )?;
-    let path = file.path("config/reference/racing_line.json")?;
-    let world = World::new(vehicle, tires.nominal, reference.clone(), path);
+    let reference = lab.reference(spec.mpc.planning_margin_m)?;
     let scenario = Scenario::resolve(&args.scenario, world.track.lap_length())
         .context("loading the scenario")?;
     let rate = args.rate_hz.unwrap_or(kind.default_rate_hz());
@@ -82,14 +92,18 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         rate.is_finite() && rate > 0.0 && rate <= 1000.0,
         "--rate-hz must be in (0, 1000]"
     );
-    let mut planner = controllers::build(&spec, &vehicle, &tires, &reference)
+    let mut planner = controllers::build(&spec, &lab.vehicle, &lab.tires, &reference)
         .context("building the controller")?;
+    if args.shadow {
+        return shadow(args, &lab, &spec, planner, scenario, rate);
+    }
     let run_spec = RunSpec::new(scenario, args.laps, rate);
-    let result = run(&world, &run_spec, planner.as_mut()).context("running the closed loop")?;
+    let result = run(world, &run_spec, planner.as_mut()).context("running the closed loop")?;
     let t = result.ticks;
     Ok(Report {
         controller: kind.to_string(),
         backend: planner.backend_name().to_owned(),
+        shadow: false,
         samples: planner.particles(),
         horizon: spec.mpc.horizon,
         rate_hz: rate,
@@ -110,19 +124,162 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
     })
 }
 
+/// The driver's rate in shadow mode [Hz] (the paper's nominal MPC).
+const DRIVER_RATE_HZ: f64 = 100.0;
+
+/// Run `planner` in shadow mode beside the nominal MPC and report the planner's timings.
+fn shadow(
+    args: &Args,
+    lab: &Lab,
+    spec: &ControllerSpec,
+    planner: Box<dyn controller::planner::Planner>,
+    scenario: Scenario,
+    rate: f64,
+) -> anyhow::Result<Report> {
+    let every = (DRIVER_RATE_HZ / rate).round();
+    anyhow::ensure!(
+        every >= 1.0 && (DRIVER_RATE_HZ / every - rate).abs() < 1e-9,
+        "in shadow mode the rate must divide {DRIVER_RATE_HZ} Hz (e.g. 20, 50 or 100 Hz)"
+    );
+    let mut driver_spec = ControllerSpec::new(ControllerKind::Nominal);
+    driver_spec.backend = spec.backend;
+    let reference = lab.reference(driver_spec.mpc.planning_margin_m)?;
+    let driver = controllers::build(&driver_spec, &lab.vehicle, &lab.tires, &reference)
+        .context("building the nominal driver")?;
+    let run_spec = RunSpec::new(scenario, args.laps, DRIVER_RATE_HZ);
+    let capacity = (run_spec.max_time_s * rate) as usize + 16;
+    let (kind, backend, particles) = (
+        spec.kind,
+        planner.backend_name().to_owned(),
+        planner.particles(),
+    );
+    let mut sh = Shadow::new(driver, planner, every as u32, capacity);
+    let result = run(&lab.world, &run_spec, &mut sh).context("running the closed loop")?;
+    let t = sh.times();
+    let ms = |v: &[u64]| Percentiles::of(&mut v.to_vec());
+    let iters = &t.qp_iterations;
+    Ok(Report {
+        controller: kind.to_string(),
+        backend,
+        shadow: true,
+        samples: particles,
+        horizon: spec.mpc.horizon,
+        rate_hz: rate,
+        scenario: args.scenario.clone(),
+        outcome: result.outcome.label().to_owned(),
+        ticks: t.tick_ns.len() as u64,
+        fresh_ticks: t.fresh,
+        tick: ms(&t.tick_ns),
+        linearize: ms(&t.linearize_ns),
+        qp_solve: ms(&t.solve_ns),
+        line_search: ms(&t.line_search_ns),
+        qp_iterations_mean: iters.iter().map(|&i| f64::from(i)).sum::<f64>()
+            / iters.len().max(1) as f64,
+        qp_iterations_max: iters.iter().copied().max().unwrap_or(0),
+    })
+}
+
+/// Latency against M: one shadow-mode lap per sample count.
+pub fn sweep_samples(args: &Args) -> anyhow::Result<Vec<Report>> {
+    let kind: ControllerKind = args.controller.parse()?;
+    anyhow::ensure!(
+        kind == ControllerKind::RiskAverse,
+        "--samples-sweep needs --controller risk-averse"
+    );
+    let mut out = Vec::new();
+    for &m in &args.samples_sweep {
+        anyhow::ensure!(
+            (1..=model::MAX_MPC_SAMPLES).contains(&m),
+            "--samples-sweep: M = {m} must be in 1..={}",
+            model::MAX_MPC_SAMPLES
+        );
+        eprintln!("M = {m} ...");
+        let point = Args {
+            samples: Some(m),
+            shadow: true,
+            samples_sweep: Vec::new(),
+            controller: args.controller.clone(),
+            scenario: args.scenario.clone(),
+            backend: args.backend.clone(),
+            out: args.out.clone(),
+            vehicle: args.vehicle.clone(),
+            ..*args
+        };
+        out.push(measure(&point)?);
+    }
+    Ok(out)
+}
+
+fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let json = args.out.join("bench_samples.json");
+    std::fs::write(&json, serde_json::to_string_pretty(reports)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let mut table = format!(
+        "{:>5} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}\n",
+        "M", "ticks", "p50 ms", "p99 ms", "max ms", "QP p50", "lin p50", "QP its"
+    );
+    for r in reports {
+        table += &format!(
+            "{:>5} {:>7} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>8.1}\n",
+            r.samples,
+            r.ticks,
+            r.tick.p50_ms,
+            r.tick.p99_ms,
+            r.tick.max_ms,
+            r.qp_solve.p50_ms,
+            r.linearize.p50_ms,
+            r.qp_iterations_mean
+        );
+    }
+    print!("{table}");
+    std::fs::write(args.out.join("bench_samples.txt"), &table)?;
+    let point = |f: fn(&Report) -> f64| -> Vec<(f64, f64)> {
+        reports.iter().map(|r| (r.samples as f64, f(r))).collect()
+    };
+    let chart = LineChart::new(format!(
+        "risk-averse MPC tick against M (N = {}, {}, shadow mode, one core)",
+        reports.first().map_or(0, |r| r.horizon),
+        reports.first().map_or("", |r| r.backend.as_str())
+    ))
+    .x_axis("particles M", "-")
+    .y_axis("tick", "ms")
+    .series(Series::new("p50", point(|r| r.tick.p50_ms)).markers())
+    .series(Series::new("p99", point(|r| r.tick.p99_ms)).markers())
+    .series(
+        Series::new("max", point(|r| r.tick.max_ms))
+            .markers()
+            .dashed(),
+    )
+    .series(Series::new("QP solve p50", point(|r| r.qp_solve.p50_ms)).markers());
+    let saved = chart.save(&args.out, "bench_samples")?;
+    eprintln!("wrote {}, {}", json.display(), saved);
+    Ok(())
+}
+
 pub fn run_cmd(args: Args) -> anyhow::Result<()> {
+    if !args.samples_sweep.is_empty() {
+        let reports = sweep_samples(&args)?;
+        return write_sweep(&args, &reports);
+    }
     let r = measure(&args)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());
     }
     println!(
-        "{} MPC (M = {}, N = {}, {}) at {} Hz, {} lap(s) {}: {}, {} ticks ({} fresh)",
+        "{} MPC (M = {}, N = {}, {}) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
         r.controller,
         r.samples,
         r.horizon,
         r.backend,
         r.rate_hz,
+        if r.shadow {
+            " in shadow mode (the nominal MPC drove)"
+        } else {
+            ""
+        },
         args.laps,
         r.scenario,
         r.outcome,

@@ -12,11 +12,17 @@
 //! for figures. Print results to stdout, diagnostics to stderr; return an error (with
 //! `anyhow::Context` naming what was being done) for a non-zero exit.
 
+pub mod analyze;
 pub mod args;
 pub mod bench;
+pub mod demo;
+pub mod experiment;
+pub mod faults;
 pub mod model;
 pub mod race;
 pub mod racing_line;
+pub mod stack;
+pub mod sweep;
 pub mod tire_curves;
 pub mod track;
 
@@ -38,6 +44,20 @@ pub enum Command {
     Bench(bench::Args),
     /// Closed-loop runs of a controller on a scenario in the lock-step simulator.
     Race(race::Args),
+    /// The paper's experiment: every controller on the dry and the wet oval, with plots and
+    /// a summary table.
+    Demo(demo::Args),
+    /// Lap time and failure rate of the risk-averse MPC against α and M, sharded and merged.
+    Sweep(sweep::Args),
+    /// The real-time stack: plant, estimator, controller and actuator as processes over
+    /// iceoryx2, in real time, with latency reports.
+    Stack(stack::Args),
+    /// The trajectory analysis of paper §V: OCP against RA-OCP from a state before a turn,
+    /// with every solution's closed-loop particles under the Table I samples (Figs. 4–5).
+    Analyze(analyze::Args),
+    /// The standard fault matrix: dropped ticks, bursts, a killed and restarted controller,
+    /// bad INS samples, a silent estimator; outcome, margin, |β|, fallback and recovery.
+    Faults(faults::Args),
 }
 
 impl Command {
@@ -50,6 +70,11 @@ impl Command {
             Self::RacingLine(a) => racing_line::run(a),
             Self::Bench(a) => bench::run_cmd(a),
             Self::Race(a) => race::run_cmd(a),
+            Self::Demo(a) => demo::run(a),
+            Self::Sweep(a) => sweep::run(a),
+            Self::Stack(a) => stack::run_cmd(a),
+            Self::Analyze(a) => analyze::run(a),
+            Self::Faults(a) => faults::run_cmd(a),
         }
     }
 }

@@ -1,0 +1,202 @@
+//! The fault matrix in the lock-step loop, nominal MPC on the dry oval: each case asserts its
+//! outcome (on track, no spin, fallback within its threshold, recovery), not just that
+//! nothing panicked. The runs are short; see docs/faults.md for the full matrix.
+
+use closed_loop::experiment::{ControllerConfig, Lab};
+use closed_loop::fault_matrix::{Case, CaseResult, TURN2_ENTRY_S_M, Verdict, run_case};
+use closed_loop::faults::{At, Burst, FaultPlan, InsFault, InsFaultKind, Kill};
+use closed_loop::{ControllerKind, RunError, RunSpec, run};
+use model::VehicleConfig;
+use model::scenario::Scenario;
+
+/// The actuator's expiry threshold [s] and period [s].
+const EXPIRE_S: f64 = 0.4;
+const ACTUATOR_PERIOD_S: f64 = 1e-3;
+
+fn run_nominal_dry(
+    name: &'static str,
+    faults: FaultPlan,
+    laps: u32,
+    max_time_s: f64,
+) -> CaseResult {
+    let lab = Lab::builtin(VehicleConfig::builtin()).unwrap();
+    let dry = Scenario::resolve("dry", lab.world.track.lap_length()).unwrap();
+    let controller = ControllerConfig::paper(ControllerKind::Nominal);
+    let case = Case {
+        name,
+        faults,
+        laps,
+        max_time_s,
+    };
+    run_case(&lab, &controller, &dry, &case).unwrap()
+}
+
+fn ins_fault(kind: InsFaultKind, t_s: f64, duration_s: f64) -> FaultPlan {
+    FaultPlan {
+        seed: 3,
+        estimator: vec![InsFault {
+            kind,
+            at: At::time(t_s),
+            duration_s,
+        }],
+        ..FaultPlan::none()
+    }
+}
+
+#[test]
+fn thirty_percent_random_drops_still_complete_the_lap() {
+    let mut faults = FaultPlan {
+        seed: 1,
+        ..FaultPlan::none()
+    };
+    faults.controller.drop_probability = 0.3;
+    let r = run_nominal_dry("30 %", faults, 1, 45.0);
+    assert_eq!(r.verdict, Verdict::Completed, "{r:?}");
+    assert!(r.min_margin_m > 0.0 && r.max_abs_beta_rad < 0.12, "{r:?}");
+    // About 30 % of ≈ 3200 ticks were lost, and the actuator never fell back.
+    let lost = r.faults.ticks_dropped as f64;
+    assert!((700.0..1300.0).contains(&lost), "dropped {lost}");
+    assert!(!r.faults.went_fallback, "{:?}", r.faults);
+}
+
+#[test]
+fn a_300_ms_burst_at_turn_entry_stays_on_track_and_recovers() {
+    let mut faults = FaultPlan::none();
+    faults.controller.bursts.push(Burst {
+        at: At::position_after(TURN2_ENTRY_S_M, 0.0),
+        duration_s: 0.3,
+    });
+    // Turn 2 is ≈ 5 s after the start; 9 s takes the car through it.
+    let r = run_nominal_dry("burst", faults, 1, 9.0);
+    assert_eq!(r.verdict, Verdict::OnTrack, "{r:?}");
+    assert!(r.min_margin_m > 0.0, "{r:?}");
+    let f = r.faults;
+    assert!(
+        f.fault_start_s.is_some_and(|t| (3.0..7.0).contains(&t)),
+        "{f:?}"
+    );
+    // 300 ms without plans: stale (> 150 ms) but never expired (400 ms).
+    assert!(f.went_stale && !f.went_fallback, "{f:?}");
+    // The first plan after the burst arrives one compute delay later.
+    assert!(f.time_to_recover_s.is_some_and(|t| t <= 0.02), "{f:?}");
+    assert!(f.ticks_dropped >= 29, "{f:?}");
+}
+
+fn killed_at(t_s: f64, restart_after_s: Option<f64>) -> FaultPlan {
+    let mut faults = FaultPlan::none();
+    faults.controller.kill = Some(Kill {
+        at: At::time(t_s),
+        restart_after_s,
+    });
+    faults
+}
+
+#[test]
+fn a_killed_controller_falls_back_within_the_threshold_wherever_it_dies() {
+    // The fallback is a matter of plan age only: 400 ms after the last plan's state, which is
+    // at most one INS period older than the kill.
+    for t in [2.0, 8.0, 12.5, 20.0, 28.0] {
+        let r = run_nominal_dry("killed", killed_at(t, None), 1, t + 1.0);
+        let f = r.faults;
+        let to_fallback = f.time_to_fallback_s.expect("fell back");
+        assert!(
+            (EXPIRE_S - 0.02..=EXPIRE_S + ACTUATOR_PERIOD_S).contains(&to_fallback),
+            "killed at {t} s: fallback after {to_fallback} s"
+        );
+        assert_eq!(f.time_to_recover_s, None);
+    }
+}
+
+#[test]
+fn a_controller_killed_on_the_back_straight_stops_the_car_on_track() {
+    // 20 s: ≈ 10 s into the flying lap, out of turn 1 onto the back straight at ≈ 35 m/s.
+    let r = run_nominal_dry("killed", killed_at(20.0, None), 1, 40.0);
+    let f = r.faults;
+    assert_eq!(r.verdict, Verdict::StoppedOnTrack, "{r:?}");
+    assert!(f.final_speed_mps < 1.0, "{f:?}");
+    assert!(r.min_margin_m > 0.0 && r.max_abs_beta_rad < 0.2, "{r:?}");
+}
+
+/// Known failure (docs/faults.md): the fallback's 4 m/s² braking and its steering (the last
+/// plan's, held beyond its 96 m horizon, plus a lateral hold of at most 0.1 rad) do not stop
+/// the car on track from most points of the lap: it reaches a turn too fast, or drifts off
+/// once past the plan's horizon.
+#[test]
+#[ignore = "known failure of the actuator's fallback policy; see docs/faults.md"]
+fn a_killed_controller_stops_the_car_on_track_from_anywhere_on_the_lap() {
+    let mut failures = Vec::new();
+    for k in 0..15 {
+        let t = 2.0 + 2.0 * k as f64;
+        let r = run_nominal_dry("killed", killed_at(t, None), 1, t + 20.0);
+        if r.verdict != Verdict::StoppedOnTrack || r.max_abs_beta_rad >= 0.2 {
+            failures.push((t, r.outcome));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:?}");
+}
+
+#[test]
+fn a_restarted_controller_tracks_again_and_completes_the_lap() {
+    let r = run_nominal_dry("restarted", killed_at(12.5, Some(1.0)), 1, 45.0);
+    let f = r.faults;
+    assert_eq!(f.restarts, 1, "{f:?}");
+    assert!(f.went_fallback, "1 s without plans expires them: {f:?}");
+    // The first plan after the restart reaches the actuator one compute delay later.
+    assert!(f.time_to_recover_s.is_some_and(|t| t <= 0.02), "{f:?}");
+    assert_eq!(r.verdict, Verdict::Completed, "{r:?}");
+    assert!(r.min_margin_m > 0.0, "{r:?}");
+}
+
+#[test]
+fn nan_and_garbage_ins_samples_are_rejected_and_never_planned_from() {
+    for kind in [InsFaultKind::Nan, InsFaultKind::Garbage] {
+        let r = run_nominal_dry("bad INS", ins_fault(kind, 2.0, 0.5), 1, 4.0);
+        let f = r.faults;
+        // 0.5 s of 250 Hz samples, every one altered and every one rejected.
+        assert_eq!(f.ins_corrupted, 125, "{kind:?}: {f:?}");
+        assert!(f.states_rejected >= 125, "{kind:?}: {f:?}");
+        assert_eq!(f.corrupted_accepted, 0, "{kind:?}: {f:?}");
+        assert_eq!(f.plans_from_invalid, 0, "{kind:?}: {f:?}");
+        assert!(
+            r.verdict.is_safe() && r.min_margin_m > 0.0,
+            "{kind:?}: {r:?}"
+        );
+        // Half a second without a valid state expires the plan; it recovers on the next one.
+        assert!(f.went_fallback, "{kind:?}: {f:?}");
+        assert!(
+            f.time_to_recover_s.is_some_and(|t| t <= 0.03),
+            "{kind:?}: {f:?}"
+        );
+    }
+}
+
+#[test]
+fn a_silent_estimator_for_200_ms_is_ridden_through() {
+    let r = run_nominal_dry("silent", ins_fault(InsFaultKind::Dropout, 2.0, 0.2), 1, 4.0);
+    let f = r.faults;
+    assert_eq!(f.ins_dropped, 50, "{f:?}");
+    assert_eq!(r.verdict, Verdict::OnTrack, "{r:?}");
+    assert!(r.min_margin_m > 0.0, "{r:?}");
+    assert!(!f.went_fallback, "{f:?}");
+    assert!(f.time_to_recover_s.is_some_and(|t| t <= 0.03), "{f:?}");
+}
+
+#[test]
+fn a_bad_fault_plan_is_a_clear_error_before_the_run() {
+    let lab = Lab::builtin(VehicleConfig::builtin()).unwrap();
+    let dry = Scenario::resolve("dry", lab.world.track.lap_length()).unwrap();
+    let controller = ControllerConfig::paper(ControllerKind::Nominal);
+    let reference = lab
+        .reference(controller.spec.mpc.planning_margin_m)
+        .unwrap();
+    let mut planner =
+        closed_loop::controllers::build(&controller.spec, &lab.vehicle, &lab.tires, &reference)
+            .unwrap();
+    let mut spec = RunSpec::new(dry, 1, 100.0);
+    spec.faults.controller.drop_probability = -0.1;
+    let Err(RunError::Faults(e)) = run(&lab.world, &spec, planner.as_mut()) else {
+        panic!("expected a fault-plan error");
+    };
+    assert_eq!(e.what, "controller.drop_probability");
+    assert!(e.to_string().contains("[0, 1]"), "{e}");
+}

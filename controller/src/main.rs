@@ -1,0 +1,285 @@
+//! `controller`: the MPC process. Wakes on each vehicle state (an iceoryx2 event), runs one
+//! real-time SQP iteration at the controller's rate on the newest state and publishes the plan
+//! (DESIGN.md §5, docs/stack.md).
+//!
+//! ```sh
+//! controller [--controller nominal|nominal-low-mu|risk-averse] [--config FILE] ...
+//! ```
+//!
+//! Runs until SIGINT or SIGTERM, then writes its latency report.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::Parser;
+use controller::process::{ControllerProcess, ControllerTiming, METRICS};
+use controller::reference::ReferenceFile;
+use controller::spec::{self, BackendKind, ControllerKind, ControllerSpec};
+use latency::{Histograms, Report};
+use model::{TireSets, VehicleConfig};
+use rt_process::startup::{Common, CommonArgs};
+use rt_process::{ProcessSettings, load_config, signal};
+use serde::Deserialize;
+use shared_types::ServiceNames;
+
+#[global_allocator]
+/// Counting (for the report's steady-state allocations) over the pool allocator, which serves
+/// the loop thread's small allocations (iceoryx2's loans) in bounded time.
+static GLOBAL: alloc_counter::CountingOver<pool_alloc::Pool> =
+    alloc_counter::CountingOver(pool_alloc::Pool::new());
+
+const NAME: &str = "controller";
+const BUILTIN: &str = include_str!("../../config/stack/controller.toml");
+/// Plans published before the loop counts as warmed up (allocation baseline).
+const WARM_UP: u64 = 20;
+
+/// The MPC process of ramp.
+#[derive(Debug, Parser)]
+#[command(name = NAME, version, about)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Overrides `[controller] kind`: nominal, nominal-low-mu or risk-averse.
+    #[arg(long)]
+    controller: Option<String>,
+    /// Overrides `[controller] rate_hz` (Hz).
+    #[arg(long)]
+    rate_hz: Option<f64>,
+    /// Overrides `[controller] backend`: condensed-ipm or clarabel.
+    #[arg(long)]
+    backend: Option<String>,
+    /// Reference file; default: the built-in racing line.
+    #[arg(long, value_name = "FILE")]
+    reference: Option<PathBuf>,
+    /// Vehicle TOML file; default: the built-in config/vehicle.toml.
+    #[arg(long, value_name = "FILE")]
+    vehicle: Option<PathBuf>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    #[serde(default)]
+    services: ServiceNames,
+    #[serde(default)]
+    process: ProcessSettings,
+    #[serde(default)]
+    controller: ControllerTable,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ControllerTable {
+    #[serde(default = "default_kind")]
+    kind: String,
+    #[serde(default)]
+    rate_hz: Option<f64>,
+    #[serde(default = "default_backend")]
+    backend: String,
+    #[serde(default = "default_prime")]
+    prime_iterations: usize,
+    #[serde(default = "default_wake_timeout_ms")]
+    wake_timeout_ms: u64,
+}
+
+fn default_kind() -> String {
+    "nominal".to_owned()
+}
+fn default_backend() -> String {
+    "condensed-ipm".to_owned()
+}
+fn default_prime() -> usize {
+    100
+}
+fn default_wake_timeout_ms() -> u64 {
+    20
+}
+
+impl Default for ControllerTable {
+    fn default() -> Self {
+        Self {
+            kind: default_kind(),
+            rate_hz: None,
+            backend: default_backend(),
+            prime_iterations: default_prime(),
+            wake_timeout_ms: default_wake_timeout_ms(),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{NAME}: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let (file, file_name): (File, String) = load_config(
+        args.common.config.as_deref(),
+        "config/stack/controller.toml",
+        BUILTIN,
+    )
+    .map_err(|e| e.to_string())?;
+    let mut common = Common {
+        services: file.services,
+        process: file.process,
+    };
+    common.apply_args(&args.common, &file_name)?;
+    let table = file.controller;
+    let kind: ControllerKind = args
+        .controller
+        .as_deref()
+        .unwrap_or(&table.kind)
+        .parse()
+        .map_err(|e| format!("{file_name}: `controller.kind`: {e}"))?;
+    let backend: BackendKind = args
+        .backend
+        .as_deref()
+        .unwrap_or(&table.backend)
+        .parse()
+        .map_err(|e| format!("{file_name}: `controller.backend`: {e}"))?;
+    let rate = args
+        .rate_hz
+        .or(table.rate_hz)
+        .unwrap_or(kind.default_rate_hz());
+    if !(rate.is_finite() && rate > 0.0 && rate <= 1000.0) {
+        return Err(format!(
+            "{file_name}: `controller.rate_hz` must be in (0, 1000] Hz, got {rate}"
+        ));
+    }
+    if !(1..=1000).contains(&table.wake_timeout_ms) {
+        return Err(format!(
+            "{file_name}: `controller.wake_timeout_ms` must be in 1..=1000, got {}",
+            table.wake_timeout_ms
+        ));
+    }
+    let vehicle = match &args.vehicle {
+        Some(p) => VehicleConfig::load(p).map_err(|e| e.to_string())?,
+        None => VehicleConfig::builtin(),
+    };
+    let tires = TireSets::builtin();
+    let mut spec = ControllerSpec::new(kind);
+    spec.backend = backend;
+    let reference_file = match &args.reference {
+        Some(p) => ReferenceFile::load(p).map_err(|e| e.to_string())?,
+        None => ReferenceFile::builtin(),
+    };
+    let reference = reference_file
+        .reference("the reference file", spec.mpc.planning_margin_m)
+        .map_err(|e| e.to_string())?;
+    let planner = spec::build(&spec, &vehicle, &tires, &reference)
+        .map_err(|e| format!("building the {kind} controller: {e}"))?;
+
+    if args.common.check_config {
+        rt_process::startup::print_checked(NAME, &file_name, &common);
+        return Ok(());
+    }
+    let hist = Arc::new(Histograms::new(METRICS));
+    latency::install_global(Arc::clone(&hist)).map_err(|e| e.to_string())?;
+    let node = rt_process::startup::start(NAME, &common.process)?;
+    let monitor = rt_process::startup::spawn_peer_monitor(
+        NAME,
+        &common.process,
+        &["estimator_bridge", "actuator_bridge"],
+        core::time::Duration::from_secs(1),
+    );
+    let timing = ControllerTiming {
+        period_ns: (1e9 / rate).round() as u64,
+        wake_timeout: core::time::Duration::from_millis(table.wake_timeout_ms),
+        prime_iterations: table.prime_iterations,
+        lap_m: reference.lap_m(),
+    };
+    let mut process =
+        ControllerProcess::new(&node, &common.services, planner, timing, Arc::clone(&hist))
+            .map_err(|e| e.to_string())?;
+    eprintln!(
+        "{NAME}: {kind} at {rate} Hz ({}), waiting for states on {}",
+        backend_name(backend),
+        common.services.state
+    );
+
+    // From here on the loop thread's small allocations come from the pool.
+    GLOBAL.0.enable_current_thread();
+    let mut baseline: Option<(usize, u64, pool_alloc::PoolStats)> = None;
+    // The last iteration that ended with no shutdown requested: the one a signal interrupts
+    // is not steady state (iceoryx2 formats an error message for the interrupted wait).
+    let mut end = (0, 0, pool_alloc::PoolStats::default());
+    let mut failure = None;
+    let started = std::time::Instant::now();
+    let mut warned = false;
+    while !signal::requested() {
+        if let Err(e) = process.iterate() {
+            failure = Some(e);
+            break;
+        }
+        if signal::requested() {
+            break;
+        }
+        if !warned
+            && process.stats().states == 0
+            && started.elapsed().as_secs_f64() > common.process.peer_timeout_s
+        {
+            eprintln!(
+                "{NAME}: warning: no state yet on {} after {} s; still waiting (is estimator_bridge up?)",
+                common.services.state, common.process.peer_timeout_s
+            );
+            warned = true;
+        }
+        let published = process.stats().published;
+        // Every message published: data and health (one iceoryx2 loan each).
+        let messages = published + process.health_published();
+        if baseline.is_none() && published >= WARM_UP {
+            baseline = Some((alloc_counter::so_far(), messages, GLOBAL.0.stats()));
+        }
+        end = (alloc_counter::so_far(), messages, GLOBAL.0.stats());
+    }
+    if let Err(e) = process.report_stopping() {
+        eprintln!("{NAME}: warning: last health report: {e}");
+    }
+    let (allocs, publishes, pooled, system) = baseline.map_or((0, 0, 0, 0), |(a, p, pool)| {
+        (
+            end.0 - a,
+            end.1 - p,
+            end.2.pooled - pool.pooled,
+            end.2.fallbacks - pool.fallbacks,
+        )
+    });
+    signal::request();
+    if let Some(m) = monitor {
+        let _ = m.join();
+    }
+    let extra = serde_json::json!({
+        "controller": kind.name(),
+        "rate_hz": rate,
+        "stats": process.stats(),
+        "steady_state": {
+            "loop_allocations": allocs,
+            "messages": publishes,
+            "pool_allocations": pooled,
+            "system_allocations": system,
+        },
+        "failure": failure.map(|e| e.to_string()),
+    });
+    let report = Report::new(NAME, &hist, extra);
+    let path = report
+        .write(&common.process.report_dir)
+        .map_err(|e| e.to_string())?;
+    eprint!("{}", report.table());
+    eprintln!("{NAME}: report written to {}", path.display());
+    match failure {
+        Some(e) => Err(e.to_string()),
+        None => Ok(()),
+    }
+}
+
+fn backend_name(b: BackendKind) -> &'static str {
+    match b {
+        BackendKind::CondensedIpm => "condensed-ipm",
+        BackendKind::Clarabel => "clarabel",
+    }
+}

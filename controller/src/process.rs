@@ -1,0 +1,370 @@
+//! The `controller` process loop: wake on a state event, keep the newest valid state, run one
+//! RTI tick at the controller's rate, publish the plan.
+//!
+//! ```text
+//! state event ─▶ receive every VehicleState (keep the newest valid) ─▶ at t ≥ next tick:
+//!     Planner::tick ─▶ wire::write_plan ─▶ publish Plan          (next tick += period)
+//! ```
+//!
+//! The first valid state primes the planner (`Planner::prime`, up to `prime_iterations` SQP
+//! iterations) before the first tick, as the lock-step runner does before its clock starts.
+//! Ticks run on an absolute schedule (`next += period`), each on the newest state at or after
+//! its time, so the mean rate is the configured one.
+
+use core::time::Duration;
+use std::sync::Arc;
+
+use latency::{Histograms, Metric, MetricId};
+use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
+use rt_process::ipc::{self, IpcFailure, IpcNode, Listener, Pub, Sub};
+use serde::Serialize;
+use shared_types::rt::now_ns;
+use shared_types::{
+    Header, HealthState, N_NODES_MAX, Plan, ServiceKind, ServiceNames, Source, StateValidity,
+    VehicleState,
+};
+
+use crate::planner::Planner;
+use crate::wire;
+
+/// The metrics of this process (span names and values).
+pub const METRICS: &[Metric] = &[
+    Metric::span("state_intake", "receive and check the queued states"),
+    Metric::span("tick", "one RTI tick (Planner::tick)"),
+    Metric::span("publish", "write the plan message and publish it"),
+    Metric::span(
+        "sqp.linearize",
+        "particle simulation, linearization and QP assembly (span in Sqp::step)",
+    ),
+    Metric::span("sqp.qp_solve", "the QP backend's solve (span in Sqp::step)"),
+    Metric::span(
+        "sqp.line_search",
+        "merit line search, particles re-simulated per trial (span in Sqp::step)",
+    ),
+    Metric::value(
+        "tick.linearize",
+        "linearize and assemble (as timed by the planner)",
+    ),
+    Metric::value("tick.qp_solve", "QP solve (as timed by the planner)"),
+    Metric::value("tick.line_search", "line search (as timed by the planner)"),
+    Metric::value(
+        "ipc.state",
+        "state stamp to its receipt here (event wake-up included)",
+    ),
+    Metric::value(
+        "state_age_at_tick",
+        "INS stamp of the state ticked on to the tick's start",
+    ),
+];
+
+/// Counters of the loop, written into the report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct ControllerLoopStats {
+    /// Wake-ups.
+    pub wakeups: u64,
+    /// States received.
+    pub states: u64,
+    /// States that failed validation or were flagged rejected/stale.
+    pub invalid_states: u64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Ticks whose plan was fresh (computed from this tick's state).
+    pub fresh: u64,
+    /// Plans published.
+    pub published: u64,
+    /// "Notifier dead" events: the estimator's node died and was cleaned up.
+    pub dead_publisher_events: u64,
+}
+
+/// Why the process cannot set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// A service or port.
+    #[error("iceoryx2 {what}: {message}")]
+    Port {
+        /// What was being opened.
+        what: &'static str,
+        /// iceoryx2's error.
+        message: String,
+    },
+    /// An event service.
+    #[error(transparent)]
+    Event(#[from] ipc::IpcError),
+    /// A bad setting.
+    #[error("{0}")]
+    Setting(&'static str),
+    /// The health publisher.
+    #[error("{0}")]
+    Health(String),
+}
+
+fn port<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> SetupError {
+    move |e| SetupError::Port {
+        what,
+        message: format!("{e:?}"),
+    }
+}
+
+/// Timing of the controller loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerTiming {
+    /// Tick period (ns).
+    pub period_ns: u64,
+    /// Longest wait for a state event.
+    pub wake_timeout: Duration,
+    /// SQP iterations that converge the first plan.
+    pub prime_iterations: usize,
+    /// The reference's lap length (m), for the plan's lap counter.
+    pub lap_m: f64,
+}
+
+/// The ports, the planner and the measurements of the `controller` process.
+pub struct ControllerProcess {
+    planner: Box<dyn Planner>,
+    timing: ControllerTiming,
+    states: Sub<VehicleState>,
+    state_events: Listener,
+    plans: Pub<Plan>,
+    msg: Box<Plan>,
+    newest: Option<VehicleState>,
+    /// `header.seq` of the state of the last tick.
+    ticked_seq: u64,
+    /// `(state seq, ins stamp)` of the last fresh plan.
+    fresh_from: (u64, u64),
+    primed: bool,
+    next_tick_ns: u64,
+    seq: u64,
+    hist: Arc<Histograms>,
+    ids: [MetricId; 5],
+    stats: ControllerLoopStats,
+    health: HealthReporter,
+    max_step_ns: u64,
+    last_fresh: bool,
+}
+
+impl ControllerProcess {
+    /// Opens the ports on `node` and takes `planner`; `hist` must hold [`METRICS`].
+    ///
+    /// # Errors
+    ///
+    /// [`SetupError`] if a service or port cannot be opened or the timing is unusable.
+    pub fn new(
+        node: &IpcNode,
+        names: &ServiceNames,
+        planner: Box<dyn Planner>,
+        timing: ControllerTiming,
+        hist: Arc<Histograms>,
+    ) -> Result<Self, SetupError> {
+        if timing.period_ns == 0 || !(timing.lap_m.is_finite() && timing.lap_m > 0.0) {
+            return Err(SetupError::Setting(
+                "the tick period and the lap length must be positive",
+            ));
+        }
+        let states = names
+            .open_or_create::<VehicleState, _>(node)
+            .map_err(port("state service"))?
+            .subscriber_builder()
+            .buffer_size(8)
+            .create()
+            .map_err(port("state subscriber"))?;
+        let state_events = ipc::open_event(node, names, ServiceKind::State)?
+            .listener_builder()
+            .create()
+            .map_err(port("state listener"))?;
+        let plans = names
+            .open_or_create::<Plan, _>(node)
+            .map_err(port("plan service"))?
+            .publisher_builder()
+            .create()
+            .map_err(port("plan publisher"))?;
+        let id = |n: &str| hist.id(n).map_err(port("metrics"));
+        let ids = [
+            id("tick.linearize")?,
+            id("tick.qp_solve")?,
+            id("tick.line_search")?,
+            id("ipc.state")?,
+            id("state_age_at_tick")?,
+        ];
+        let health = HealthReporter::new(node, names, Source::Controller, HEALTH_PERIOD_NS)
+            .map_err(SetupError::Health)?;
+        let msg = Box::new(Plan {
+            header: Header::new(Source::Controller, 0, 0),
+            ds_m: 1.0,
+            controls: [[0.0; 3]; N_NODES_MAX],
+            states: [[0.0; 8]; N_NODES_MAX],
+            ..Plan::default()
+        });
+        Ok(Self {
+            planner,
+            timing,
+            states,
+            state_events,
+            plans,
+            msg,
+            newest: None,
+            ticked_seq: 0,
+            fresh_from: (0, 0),
+            primed: false,
+            next_tick_ns: 0,
+            seq: 0,
+            hist,
+            ids,
+            stats: ControllerLoopStats::default(),
+            health,
+            max_step_ns: 0,
+            last_fresh: false,
+        })
+    }
+
+    /// The loop's counters.
+    pub fn stats(&self) -> &ControllerLoopStats {
+        &self.stats
+    }
+
+    /// Whether the planner has been primed on a first state.
+    pub fn primed(&self) -> bool {
+        self.primed
+    }
+
+    /// Health reports published so far.
+    pub fn health_published(&self) -> u64 {
+        self.health.published()
+    }
+
+    /// Publishes the last health report, [`HealthState::Stopping`] (call on shutdown).
+    ///
+    /// # Errors
+    ///
+    /// The iceoryx2 call that failed.
+    pub fn report_stopping(&mut self) -> Result<(), IpcFailure> {
+        let counters = self.counters();
+        self.health
+            .report(now_ns(), HealthState::Stopping, &counters, true)
+            .map(|_| ())
+    }
+
+    fn counters(&self) -> HealthCounters {
+        HealthCounters {
+            ticks: self.stats.ticks,
+            misses: self.stats.ticks - self.stats.fresh,
+            rejects: self.stats.invalid_states,
+            max_step_ns: self.max_step_ns,
+            last_error_code: 0,
+        }
+    }
+
+    /// Publishes a health report if one is due: `Starting` before the first plan,
+    /// `Degraded` while the last tick's plan was not fresh, else `Running`.
+    fn report_health(&mut self) -> Result<(), IpcFailure> {
+        let state = if self.stats.published == 0 {
+            HealthState::Starting
+        } else if self.last_fresh {
+            HealthState::Running
+        } else {
+            HealthState::Degraded
+        };
+        let counters = self.counters();
+        self.health.report(now_ns(), state, &counters, false)?;
+        Ok(())
+    }
+
+    /// One wake-up: waits up to the wake timeout for a state event, takes every queued state
+    /// (keeping the newest valid one), primes the planner on the first one, and ticks and
+    /// publishes a plan when the tick is due and a state newer than the last tick's is at
+    /// hand. Returns whether a plan was published. After priming, allocation-free in ramp's
+    /// code (the planner's own allocations are pinned by `controller/tests/alloc_*.rs`) apart
+    /// from iceoryx2's one allocation per published plan.
+    ///
+    /// # Errors
+    ///
+    /// The iceoryx2 call that failed.
+    pub fn iterate(&mut self) -> Result<bool, IpcFailure> {
+        let published = self.iterate_inner()?;
+        self.report_health()?;
+        Ok(published)
+    }
+
+    fn iterate_inner(&mut self) -> Result<bool, IpcFailure> {
+        let (_, dead) = ipc::wait_events(&self.state_events, self.timing.wake_timeout)?;
+        self.stats.wakeups += 1;
+        self.stats.dead_publisher_events += dead;
+        {
+            let _span = tracing::info_span!("state_intake").entered();
+            let now = now_ns();
+            let (hist, ipc_id) = (&self.hist, self.ids[3]);
+            let (newest, stats) = (&mut self.newest, &mut self.stats);
+            ipc::receive_all(&self.states, |s: VehicleState| {
+                stats.states += 1;
+                hist.record(ipc_id, now.saturating_sub(s.header.stamp_ns));
+                let valid = s.validate().is_ok() && s.validity == StateValidity::Valid.as_u8();
+                let newer = newest.is_none_or(|n| s.ins_stamp_ns > n.ins_stamp_ns);
+                if !valid {
+                    stats.invalid_states += 1;
+                } else if newer {
+                    *newest = Some(s);
+                }
+            })?;
+        }
+        let Some(state) = self.newest else {
+            return Ok(false);
+        };
+        let now = now_ns();
+        if !self.primed {
+            self.planner
+                .prime(&state.to_array(), self.timing.prime_iterations);
+            self.primed = true;
+            self.next_tick_ns = now_ns();
+            return Ok(false);
+        }
+        if now < self.next_tick_ns || state.header.seq == self.ticked_seq {
+            return Ok(false);
+        }
+        while self.next_tick_ns <= now {
+            self.next_tick_ns += self.timing.period_ns;
+        }
+        self.hist
+            .record(self.ids[4], now.saturating_sub(state.ins_stamp_ns));
+        self.ticked_seq = state.header.seq;
+        self.stats.ticks += 1;
+        let plan = {
+            let _span = tracing::info_span!("tick").entered();
+            self.planner.tick(&state.to_array())
+        };
+        self.hist.record(self.ids[0], plan.times.linearize_ns);
+        self.hist.record(self.ids[1], plan.times.solve_ns);
+        self.hist.record(self.ids[2], plan.times.line_search_ns);
+        let fresh = wire::wire_status(plan).is_some_and(|s| s.is_fresh());
+        self.max_step_ns = self.max_step_ns.max(now_ns().saturating_sub(now));
+        self.last_fresh = fresh;
+        if fresh {
+            self.stats.fresh += 1;
+            self.fresh_from = (state.header.seq, state.ins_stamp_ns);
+        } else if self.fresh_from.1 == 0 {
+            // No fresh plan yet: nothing trustworthy to publish.
+            return Ok(false);
+        }
+        let _span = tracing::info_span!("publish").entered();
+        let lap = (state.s_m / self.timing.lap_m)
+            .floor()
+            .clamp(0.0, u32::MAX as f64) as u32;
+        self.seq += 1;
+        let (state_seq, ins_stamp) = self.fresh_from;
+        if wire::write_plan(
+            plan,
+            self.seq,
+            now_ns(),
+            state_seq,
+            ins_stamp,
+            lap,
+            &mut self.msg,
+        )
+        .is_err()
+        {
+            self.seq -= 1;
+            return Ok(false);
+        }
+        ipc::publish(&self.plans, &self.msg)?;
+        self.stats.published += 1;
+        Ok(true)
+    }
+}

@@ -1,0 +1,218 @@
+//! `estimator_bridge`: the state-estimate process. Wakes on each INS sample (an iceoryx2
+//! event), estimates the path-relative state and publishes it (DESIGN.md §5, docs/stack.md).
+//!
+//! ```sh
+//! estimator_bridge [--config FILE] [--service-prefix P] [--report-dir DIR] ...
+//! ```
+//!
+//! Runs until SIGINT or SIGTERM, then writes its latency report.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::Parser;
+use controller::reference::ReferenceFile;
+use estimator_bridge::process::{EstimatorProcess, METRICS};
+use estimator_bridge::{Estimator, EstimatorSettings};
+use latency::{Histograms, Report};
+use model::VehicleConfig;
+use rt_process::startup::{Common, CommonArgs};
+use rt_process::{ProcessSettings, load_config, signal};
+use serde::Deserialize;
+use shared_types::ServiceNames;
+
+#[global_allocator]
+/// Counting (for the report's steady-state allocations) over the pool allocator, which serves
+/// the loop thread's small allocations (iceoryx2's loans) in bounded time.
+static GLOBAL: alloc_counter::CountingOver<pool_alloc::Pool> =
+    alloc_counter::CountingOver(pool_alloc::Pool::new());
+
+const NAME: &str = "estimator_bridge";
+const BUILTIN: &str = include_str!("../../config/stack/estimator_bridge.toml");
+/// Published states before the loop counts as warmed up (allocation baseline).
+const WARM_UP: u64 = 50;
+
+/// The state-estimate process of ramp.
+#[derive(Debug, Parser)]
+#[command(name = NAME, version, about)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Reference file (the racing line `s, e, Δφ` refer to); default: the built-in one.
+    #[arg(long, value_name = "FILE")]
+    reference: Option<PathBuf>,
+    /// Vehicle TOML file; default: the built-in config/vehicle.toml.
+    #[arg(long, value_name = "FILE")]
+    vehicle: Option<PathBuf>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    #[serde(default)]
+    services: ServiceNames,
+    #[serde(default)]
+    process: ProcessSettings,
+    #[serde(default)]
+    estimator: EstimatorTable,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EstimatorTable {
+    #[serde(default = "default_wake_timeout_ms")]
+    wake_timeout_ms: u64,
+}
+
+fn default_wake_timeout_ms() -> u64 {
+    20
+}
+
+impl Default for EstimatorTable {
+    fn default() -> Self {
+        Self {
+            wake_timeout_ms: default_wake_timeout_ms(),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{NAME}: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let (file, file_name): (File, String) = load_config(
+        args.common.config.as_deref(),
+        "config/stack/estimator_bridge.toml",
+        BUILTIN,
+    )
+    .map_err(|e| e.to_string())?;
+    let mut common = Common {
+        services: file.services,
+        process: file.process,
+    };
+    common.apply_args(&args.common, &file_name)?;
+    if !(1..=1000).contains(&file.estimator.wake_timeout_ms) {
+        return Err(format!(
+            "{file_name}: `estimator.wake_timeout_ms` must be in 1..=1000, got {}",
+            file.estimator.wake_timeout_ms
+        ));
+    }
+    let reference = match &args.reference {
+        Some(p) => ReferenceFile::load(p).map_err(|e| e.to_string())?,
+        None => ReferenceFile::builtin(),
+    };
+    let path = reference
+        .path("the reference file")
+        .map_err(|e| e.to_string())?;
+    let vehicle = match &args.vehicle {
+        Some(p) => VehicleConfig::load(p).map_err(|e| e.to_string())?,
+        None => VehicleConfig::builtin(),
+    };
+    let estimator = Estimator::new(path, EstimatorSettings::for_vehicle(&vehicle.chassis))
+        .map_err(|e| format!("estimator settings: {e}"))?;
+
+    if args.common.check_config {
+        rt_process::startup::print_checked(NAME, &file_name, &common);
+        return Ok(());
+    }
+    let hist = Arc::new(Histograms::new(METRICS));
+    latency::install_global(Arc::clone(&hist)).map_err(|e| e.to_string())?;
+    let node = rt_process::startup::start(NAME, &common.process)?;
+    let monitor = rt_process::startup::spawn_peer_monitor(
+        NAME,
+        &common.process,
+        &["plant_sim", "controller"],
+        core::time::Duration::from_secs(1),
+    );
+    let mut process = EstimatorProcess::new(
+        &node,
+        &common.services,
+        estimator,
+        core::time::Duration::from_millis(file.estimator.wake_timeout_ms),
+        Arc::clone(&hist),
+    )
+    .map_err(|e| e.to_string())?;
+    eprintln!("{NAME}: waiting for INS samples on {}", common.services.ins);
+
+    // From here on the loop thread's small allocations come from the pool.
+    GLOBAL.0.enable_current_thread();
+    let mut baseline: Option<(usize, u64, pool_alloc::PoolStats)> = None;
+    // The last iteration that ended with no shutdown requested: the one a signal interrupts
+    // is not steady state (iceoryx2 formats an error message for the interrupted wait).
+    let mut end = (0, 0, pool_alloc::PoolStats::default());
+    let mut failure = None;
+    let started = std::time::Instant::now();
+    let mut warned = false;
+    while !signal::requested() {
+        if let Err(e) = process.iterate() {
+            failure = Some(e);
+            break;
+        }
+        if signal::requested() {
+            break;
+        }
+        if !warned
+            && process.stats().samples == 0
+            && started.elapsed().as_secs_f64() > common.process.peer_timeout_s
+        {
+            eprintln!(
+                "{NAME}: warning: no INS sample yet on {} after {} s; still waiting (is plant_sim or the INS driver up?)",
+                common.services.ins, common.process.peer_timeout_s
+            );
+            warned = true;
+        }
+        let published = process.stats().published;
+        // Every message published: data and health (one iceoryx2 loan each).
+        let messages = published + process.health_published();
+        if baseline.is_none() && published >= WARM_UP {
+            baseline = Some((alloc_counter::so_far(), messages, GLOBAL.0.stats()));
+        }
+        end = (alloc_counter::so_far(), messages, GLOBAL.0.stats());
+    }
+    if let Err(e) = process.report_stopping() {
+        eprintln!("{NAME}: warning: last health report: {e}");
+    }
+    let (allocs, publishes, pooled, system) = baseline.map_or((0, 0, 0, 0), |(a, p, pool)| {
+        (
+            end.0 - a,
+            end.1 - p,
+            end.2.pooled - pool.pooled,
+            end.2.fallbacks - pool.fallbacks,
+        )
+    });
+    signal::request();
+    if let Some(m) = monitor {
+        let _ = m.join();
+    }
+    let extra = serde_json::json!({
+        "stats": process.stats(),
+        "estimator": {
+            "accepted": process.estimator().stats().accepted,
+        },
+        "steady_state": {
+            "loop_allocations": allocs,
+            "messages": publishes,
+            "pool_allocations": pooled,
+            "system_allocations": system,
+        },
+        "failure": failure.map(|e| e.to_string()),
+    });
+    let report = Report::new(NAME, &hist, extra);
+    let path = report
+        .write(&common.process.report_dir)
+        .map_err(|e| e.to_string())?;
+    eprint!("{}", report.table());
+    eprintln!("{NAME}: report written to {}", path.display());
+    match failure {
+        Some(e) => Err(e.to_string()),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,94 @@
+//! Bad configuration stops each process binary at start-up with a clear error naming the
+//! file and key (exit code 1, no panic), before it touches iceoryx2; the shipped files, the
+//! built-in ones and the deployment's, pass `--check-config`.
+
+use std::process::Command;
+
+fn run(bin: &str, args: &[&str]) -> (Option<i32>, String) {
+    let out = Command::new(ramp_tests::stack_bin_dir().join(bin))
+        .args(args)
+        .output()
+        .expect("running the binary");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn config_file(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("ramp-config-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn shipped_configurations_are_usable() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for bin in ramp_tests::STACK_BINARIES {
+        // The built-in file.
+        let (code, err) = run(bin, &["--check-config"]);
+        assert_eq!(code, Some(0), "{bin}: {err}");
+        // The deployment's (its CPUs 1-3 need not exist here).
+        let file = root.join(format!("deploy/etc/ramp/{bin}.toml"));
+        let (code, err) = run(
+            bin,
+            &[
+                "--config",
+                file.to_str().unwrap(),
+                "--cpu",
+                "-1",
+                "--check-config",
+            ],
+        );
+        assert_eq!(code, Some(0), "{bin} {}: {err}", file.display());
+        let file = root.join(format!("config/stack/{bin}.toml"));
+        let (code, err) = run(bin, &["--config", file.to_str().unwrap(), "--check-config"]);
+        assert_eq!(code, Some(0), "{bin} {}: {err}", file.display());
+    }
+}
+
+#[test]
+fn bad_configuration_is_a_clear_error() {
+    let bad_prio = config_file("prio.toml", "[process]\nfifo_priority = 0\n");
+    let (code, err) = run("actuator_bridge", &["--config", bad_prio.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("prio.toml") && err.contains("process.fifo_priority"),
+        "{err}"
+    );
+
+    let typo = config_file("typo.toml", "[estimator]\nwake_timeout = 5\n");
+    let (code, err) = run("estimator_bridge", &["--config", typo.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("typo.toml") && err.contains("wake_timeout"),
+        "{err}"
+    );
+
+    let (code, err) = run("estimator_bridge", &["--config", "/nonexistent/ramp.toml"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("/nonexistent/ramp.toml") && err.contains("cannot read"),
+        "{err}"
+    );
+
+    let (code, err) = run("controller", &["--controller", "fastest"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("unknown controller `fastest`"), "{err}");
+
+    let (code, err) = run("plant_sim", &["--start=1,2,3"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("expected 8 comma-separated numbers"), "{err}");
+
+    let (code, err) = run("plant_sim", &["--service-prefix", "/bad"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("--service-prefix"), "{err}");
+
+    let bad_cpu = config_file("cpu.toml", "[process]\ncpu = 4096\n");
+    let (code, err) = run("controller", &["--config", bad_cpu.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("process.cpu"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
