@@ -138,10 +138,9 @@ fn run(args: Args) -> Result<(), String> {
     process.start_clock();
     // From here on the loop thread's small allocations come from the pool.
     GLOBAL.0.enable_current_thread();
-    let mut baseline: Option<(usize, u64, pool_alloc::PoolStats)> = None;
-    // The last iteration that ended with no shutdown requested: the one a signal interrupts
-    // is not steady state (iceoryx2 formats an error message for the interrupted wait).
-    let mut end = (0, 0, pool_alloc::PoolStats::default());
+    // Only iterations that end with no shutdown requested are sampled: the one a signal
+    // interrupts is not steady state (iceoryx2 formats an error message for the wait).
+    let mut steady = pool_alloc::SteadyState::default();
     let mut failure = None;
     let started = std::time::Instant::now();
     let mut warned = false;
@@ -166,24 +165,22 @@ fn run(args: Args) -> Result<(), String> {
         let n = process.stats().iterations;
         // Every message published: commands and health (one iceoryx2 loan each).
         let messages = n + process.health_published();
-        if baseline.is_none() && n >= WARM_UP {
+        let warm = n >= WARM_UP;
+        if steady.observe(warm, alloc_counter::so_far(), messages, GLOBAL.0.stats()) {
             // The warm-up's lateness (page faults, first connections) is not the loop's.
             hist.reset();
-            baseline = Some((alloc_counter::so_far(), messages, GLOBAL.0.stats()));
         }
-        end = (alloc_counter::so_far(), messages, GLOBAL.0.stats());
     }
     if let Err(e) = process.report_stopping() {
         eprintln!("{NAME}: warning: last health report: {e}");
     }
-    let (allocs, iterations, pooled, system) = baseline.map_or((0, 0, 0, 0), |(a, n, pool)| {
-        (
-            end.0 - a,
-            end.1 - n,
-            end.2.pooled - pool.pooled,
-            end.2.fallbacks - pool.fallbacks,
-        )
-    });
+    let totals = steady.totals();
+    let (allocs, iterations, pooled, system) = (
+        totals.allocations,
+        totals.messages,
+        totals.pooled,
+        totals.system,
+    );
     signal::request();
     if let Some(m) = monitor {
         let _ = m.join();

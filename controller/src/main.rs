@@ -205,10 +205,9 @@ fn run(args: Args) -> Result<(), String> {
 
     // From here on the loop thread's small allocations come from the pool.
     GLOBAL.0.enable_current_thread();
-    let mut baseline: Option<(usize, u64, pool_alloc::PoolStats)> = None;
-    // The last iteration that ended with no shutdown requested: the one a signal interrupts
-    // is not steady state (iceoryx2 formats an error message for the interrupted wait).
-    let mut end = (0, 0, pool_alloc::PoolStats::default());
+    // Only iterations that end with no shutdown requested are sampled: the one a signal
+    // interrupts is not steady state (iceoryx2 formats an error message for the wait).
+    let mut steady = pool_alloc::SteadyState::default();
     let mut failure = None;
     let started = std::time::Instant::now();
     let mut warned = false;
@@ -233,22 +232,19 @@ fn run(args: Args) -> Result<(), String> {
         let published = process.stats().published;
         // Every message published: data and health (one iceoryx2 loan each).
         let messages = published + process.health_published();
-        if baseline.is_none() && published >= WARM_UP {
-            baseline = Some((alloc_counter::so_far(), messages, GLOBAL.0.stats()));
-        }
-        end = (alloc_counter::so_far(), messages, GLOBAL.0.stats());
+        let warm = published >= WARM_UP;
+        steady.observe(warm, alloc_counter::so_far(), messages, GLOBAL.0.stats());
     }
     if let Err(e) = process.report_stopping() {
         eprintln!("{NAME}: warning: last health report: {e}");
     }
-    let (allocs, publishes, pooled, system) = baseline.map_or((0, 0, 0, 0), |(a, p, pool)| {
-        (
-            end.0 - a,
-            end.1 - p,
-            end.2.pooled - pool.pooled,
-            end.2.fallbacks - pool.fallbacks,
-        )
-    });
+    let totals = steady.totals();
+    let (allocs, publishes, pooled, system) = (
+        totals.allocations,
+        totals.messages,
+        totals.pooled,
+        totals.system,
+    );
     signal::request();
     if let Some(m) = monitor {
         let _ = m.join();

@@ -203,3 +203,99 @@ unsafe impl GlobalAlloc for Pool {
         }
     }
 }
+
+/// Steady-state allocation accounting of a process loop: a baseline taken when the loop
+/// first counts as warmed up, and the last sample of an iteration that ended normally (the
+/// one a shutdown signal interrupts is not steady state). Every process binary reports the
+/// difference.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SteadyState {
+    baseline: Option<SteadySample>,
+    end: SteadySample,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct SteadySample {
+    allocations: usize,
+    messages: u64,
+    pool: PoolStats,
+}
+
+/// What a loop did in its steady state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SteadyTotals {
+    /// Allocations counted on the loop thread.
+    pub allocations: usize,
+    /// Messages published (one iceoryx2 loan each).
+    pub messages: u64,
+    /// Allocations the pool served.
+    pub pooled: u64,
+    /// Allocations that went to the system allocator.
+    pub system: u64,
+}
+
+impl SteadyState {
+    /// Record the loop's counters after an iteration. `warm`: the loop counts as warmed up
+    /// (the first such call sets the baseline). Returns whether this call set it.
+    pub fn observe(
+        &mut self,
+        warm: bool,
+        allocations: usize,
+        messages: u64,
+        pool: PoolStats,
+    ) -> bool {
+        let sample = SteadySample {
+            allocations,
+            messages,
+            pool,
+        };
+        self.end = sample;
+        if self.baseline.is_none() && warm {
+            self.baseline = Some(sample);
+            return true;
+        }
+        false
+    }
+
+    /// Totals from the baseline to the last sample (zero if the loop never warmed up).
+    pub fn totals(&self) -> SteadyTotals {
+        let Some(b) = self.baseline else {
+            return SteadyTotals::default();
+        };
+        let e = self.end;
+        SteadyTotals {
+            allocations: e.allocations - b.allocations,
+            messages: e.messages - b.messages,
+            pooled: e.pool.pooled - b.pool.pooled,
+            system: e.pool.fallbacks - b.pool.fallbacks,
+        }
+    }
+}
+
+#[cfg(test)]
+mod steady_state_tests {
+    use super::*;
+
+    #[test]
+    fn totals_run_from_the_first_warm_sample_to_the_last() {
+        let mut s = SteadyState::default();
+        let pool = |p, f| PoolStats {
+            pooled: p,
+            fallbacks: f,
+            carved: 0,
+        };
+        assert!(!s.observe(false, 5, 1, pool(1, 0)));
+        assert_eq!(s.totals(), SteadyTotals::default());
+        assert!(s.observe(true, 10, 3, pool(2, 1)));
+        assert!(!s.observe(true, 14, 7, pool(6, 1)));
+        assert_eq!(
+            s.totals(),
+            SteadyTotals {
+                allocations: 4,
+                messages: 4,
+                pooled: 4,
+                system: 0
+            }
+        );
+    }
+}
