@@ -71,34 +71,16 @@ fn nominal_tick_allocates_only_inside_clarabel() {
 
 #[test]
 fn risk_averse_tick_allocates_nothing_for_m_10_and_100() {
-    use controller::lqr::{self, LqrSettings};
     use controller::planner::Planner;
-    use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
-    use controller::risk::RiskAverse;
-    use model::{TireSets, VehicleConfig};
+    use model::TireSets;
 
     let settings = MpcSettings::default();
     let reference = mpc_support::reference(&settings);
-    let (veh, tires) = (VehicleConfig::builtin(), TireSets::builtin());
+    let tires = TireSets::builtin();
     for (m, ticks) in [(10, 200), (100, 20)] {
         let samples = tires.mpc_samples(m, 1).unwrap();
         let thetas: Vec<_> = std::iter::once(tires.nominal).chain(samples).collect();
-        let ocp = mpc_support::ocp(&settings, thetas.clone());
-        let rti: Rti<CondensedIpm> = Rti::new(
-            ocp,
-            reference.clone(),
-            &CondensedIpmSettings::default(),
-            SqpSettings::default(),
-        )
-        .unwrap();
-        let schedules = lqr::gain_schedules(
-            &veh.chassis,
-            &reference,
-            &thetas[1..],
-            &LqrSettings::default(),
-        )
-        .unwrap();
-        let mut ra = RiskAverse::new(rti, schedules).unwrap();
+        let mut ra = mpc_support::risk_averse(&settings, thetas);
         // Along the line at 20 Hz (≈ 1.5 m per tick, through turn 1 for M = 10): every tick
         // shifts the plan, and the held ticks after a failed QP must not allocate either.
         let state_at = |s: f64| mpc_support::state_on_line(&reference, s);

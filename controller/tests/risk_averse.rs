@@ -7,7 +7,6 @@ use controller::ocp::{Iterate, Ocp, soft_clamp};
 use controller::planner::Planner;
 use controller::qp::VecX;
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
-use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
 use controller::reference::Reference;
 use controller::risk::RiskAverse;
 use controller::rti::{PlanStatus, Rti};
@@ -262,23 +261,7 @@ fn converged_risk_averse_plan_meets_the_cvar_and_with_alpha_at_most_one_over_m_e
         .chain(tires.mpc.iter().copied())
         .collect();
     let x = state_at(&reference, 360.0);
-    let veh = VehicleConfig::builtin();
-    let ocp = mpc_support::ocp(&settings, thetas.clone());
-    let rti: Rti<CondensedIpm> = Rti::new(
-        ocp,
-        reference.clone(),
-        &CondensedIpmSettings::default(),
-        SqpSettings::default(),
-    )
-    .unwrap();
-    let schedules = lqr::gain_schedules(
-        &veh.chassis,
-        &reference,
-        &thetas[1..],
-        &LqrSettings::default(),
-    )
-    .unwrap();
-    let mut ra = RiskAverse::new(rti, schedules).unwrap();
+    let mut ra = mpc_support::risk_averse(&settings, thetas);
     ra.prime(&x, 300);
     let plan = ra.plan();
     assert!(plan.status.is_fresh(), "{:?}", plan.status);
@@ -319,22 +302,7 @@ fn an_infeasible_risk_constraint_is_a_status_and_keeps_the_last_plan() {
     let thetas: Vec<TireParams> = std::iter::once(tires.nominal)
         .chain(tires.mpc[..3].iter().copied())
         .collect();
-    let veh = VehicleConfig::builtin();
-    let rti: Rti<CondensedIpm> = Rti::new(
-        mpc_support::ocp(&settings, thetas.clone()),
-        reference.clone(),
-        &CondensedIpmSettings::default(),
-        SqpSettings::default(),
-    )
-    .unwrap();
-    let schedules = lqr::gain_schedules(
-        &veh.chassis,
-        &reference,
-        &thetas[1..],
-        &LqrSettings::default(),
-    )
-    .unwrap();
-    let mut ra = RiskAverse::new(rti, schedules).unwrap();
+    let mut ra = mpc_support::risk_averse(&settings, thetas);
     let good = state_at(&reference, 60.0);
     assert!(ra.prime(&good, 30).status.is_fresh());
     let before = ra.plan().clone();

@@ -40,3 +40,30 @@ pub fn state_on_line(reference: &Reference, s: f64) -> [f64; NX] {
     x[ix::T] = s;
     x
 }
+
+/// The risk-averse planner on the condensed IPM for `thetas` (nominal first, then the
+/// particles), with the default LQR gain schedules.
+pub fn risk_averse(
+    settings: &MpcSettings,
+    thetas: Vec<TireParams>,
+) -> controller::risk::RiskAverse<controller::qp::condensed_ipm::CondensedIpm> {
+    use controller::lqr::{self, LqrSettings};
+    use controller::qp::condensed_ipm::CondensedIpmSettings;
+    let veh = VehicleConfig::builtin();
+    let reference = reference(settings);
+    let rti = controller::rti::Rti::new(
+        ocp(settings, thetas.clone()),
+        reference.clone(),
+        &CondensedIpmSettings::default(),
+        controller::sqp::SqpSettings::default(),
+    )
+    .unwrap();
+    let schedules = lqr::gain_schedules(
+        &veh.chassis,
+        &reference,
+        &thetas[1..],
+        &LqrSettings::default(),
+    )
+    .unwrap();
+    controller::risk::RiskAverse::new(rti, schedules).unwrap()
+}
