@@ -17,6 +17,7 @@ use actuator_bridge::{Actuator, ActuatorSettings};
 use clap::Parser;
 use latency::{Histograms, Report};
 use model::VehicleConfig;
+use rt_process::driver::{DriveSettings, drive};
 use rt_process::startup::{Common, CommonArgs};
 use rt_process::{ProcessSettings, load_config, signal};
 use serde::Deserialize;
@@ -138,42 +139,23 @@ fn run(args: Args) -> Result<(), String> {
     process.start_clock();
     // From here on the loop thread's small allocations come from the pool.
     GLOBAL.0.enable_current_thread();
-    // Only iterations that end with no shutdown requested are sampled: the one a signal
-    // interrupts is not steady state (iceoryx2 formats an error message for the wait).
+    let silent_peer = format!(
+        "no plan yet on {} after {} s; commanding the no-plan fallback (is controller up?)",
+        common.services.plan, common.process.peer_timeout_s
+    );
+    let settings = DriveSettings {
+        name: NAME,
+        warm_up: WARM_UP,
+        peer_timeout_s: common.process.peer_timeout_s,
+        silent_peer: &silent_peer,
+    };
     let mut steady = pool_alloc::SteadyState::default();
-    let mut failure = None;
-    let started = std::time::Instant::now();
-    let mut warned = false;
-    while !signal::requested() {
-        if let Err(e) = process.iterate() {
-            failure = Some(e);
-            break;
-        }
-        if signal::requested() {
-            break;
-        }
-        if !warned
-            && process.stats().plans == 0
-            && started.elapsed().as_secs_f64() > common.process.peer_timeout_s
-        {
-            eprintln!(
-                "{NAME}: warning: no plan yet on {} after {} s; commanding the no-plan fallback (is controller up?)",
-                common.services.plan, common.process.peer_timeout_s
-            );
-            warned = true;
-        }
-        let n = process.stats().iterations;
-        // Every message published: commands and health (one iceoryx2 loan each).
-        let messages = n + process.health_published();
-        let warm = n >= WARM_UP;
+    let failure = drive(&mut process, &settings, |warm, messages| {
         if steady.observe(warm, alloc_counter::so_far(), messages, GLOBAL.0.stats()) {
             // The warm-up's lateness (page faults, first connections) is not the loop's.
             hist.reset();
         }
-    }
-    if let Err(e) = process.report_stopping() {
-        eprintln!("{NAME}: warning: last health report: {e}");
-    }
+    });
     let totals = steady.totals();
     let (allocs, iterations, pooled, system) = (
         totals.allocations,

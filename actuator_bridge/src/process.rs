@@ -333,3 +333,25 @@ impl ActuatorProcess {
         Ok(true)
     }
 }
+
+impl rt_process::driver::ProcessLoop for ActuatorProcess {
+    fn iterate_once(&mut self) -> Result<(), IpcFailure> {
+        self.iterate().map(|_| ())
+    }
+
+    fn inputs(&self) -> u64 {
+        self.stats.plans
+    }
+
+    fn progress(&self) -> u64 {
+        self.stats.iterations
+    }
+
+    fn messages(&self) -> u64 {
+        self.stats.iterations + self.health_published()
+    }
+
+    fn report_stopping(&mut self) -> Result<(), IpcFailure> {
+        ActuatorProcess::report_stopping(self)
+    }
+}

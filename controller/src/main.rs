@@ -18,6 +18,7 @@ use controller::reference::ReferenceFile;
 use controller::spec::{self, BackendKind, ControllerKind, ControllerSpec};
 use latency::{Histograms, Report};
 use model::{TireSets, VehicleConfig};
+use rt_process::driver::{DriveSettings, drive};
 use rt_process::startup::{Common, CommonArgs};
 use rt_process::{ProcessSettings, load_config, signal};
 use serde::Deserialize;
@@ -205,39 +206,20 @@ fn run(args: Args) -> Result<(), String> {
 
     // From here on the loop thread's small allocations come from the pool.
     GLOBAL.0.enable_current_thread();
-    // Only iterations that end with no shutdown requested are sampled: the one a signal
-    // interrupts is not steady state (iceoryx2 formats an error message for the wait).
+    let silent_peer = format!(
+        "no state yet on {} after {} s; still waiting (is estimator_bridge up?)",
+        common.services.state, common.process.peer_timeout_s
+    );
+    let settings = DriveSettings {
+        name: NAME,
+        warm_up: WARM_UP,
+        peer_timeout_s: common.process.peer_timeout_s,
+        silent_peer: &silent_peer,
+    };
     let mut steady = pool_alloc::SteadyState::default();
-    let mut failure = None;
-    let started = std::time::Instant::now();
-    let mut warned = false;
-    while !signal::requested() {
-        if let Err(e) = process.iterate() {
-            failure = Some(e);
-            break;
-        }
-        if signal::requested() {
-            break;
-        }
-        if !warned
-            && process.stats().states == 0
-            && started.elapsed().as_secs_f64() > common.process.peer_timeout_s
-        {
-            eprintln!(
-                "{NAME}: warning: no state yet on {} after {} s; still waiting (is estimator_bridge up?)",
-                common.services.state, common.process.peer_timeout_s
-            );
-            warned = true;
-        }
-        let published = process.stats().published;
-        // Every message published: data and health (one iceoryx2 loan each).
-        let messages = published + process.health_published();
-        let warm = published >= WARM_UP;
+    let failure = drive(&mut process, &settings, |warm, messages| {
         steady.observe(warm, alloc_counter::so_far(), messages, GLOBAL.0.stats());
-    }
-    if let Err(e) = process.report_stopping() {
-        eprintln!("{NAME}: warning: last health report: {e}");
-    }
+    });
     let totals = steady.totals();
     let (allocs, publishes, pooled, system) = (
         totals.allocations,

@@ -368,3 +368,25 @@ impl ControllerProcess {
         Ok(true)
     }
 }
+
+impl rt_process::driver::ProcessLoop for ControllerProcess {
+    fn iterate_once(&mut self) -> Result<(), IpcFailure> {
+        self.iterate().map(|_| ())
+    }
+
+    fn inputs(&self) -> u64 {
+        self.stats.states
+    }
+
+    fn progress(&self) -> u64 {
+        self.stats.published
+    }
+
+    fn messages(&self) -> u64 {
+        self.stats.published + self.health_published()
+    }
+
+    fn report_stopping(&mut self) -> Result<(), IpcFailure> {
+        ControllerProcess::report_stopping(self)
+    }
+}

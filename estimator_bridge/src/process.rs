@@ -250,3 +250,25 @@ impl EstimatorProcess {
         Ok(())
     }
 }
+
+impl rt_process::driver::ProcessLoop for EstimatorProcess {
+    fn iterate_once(&mut self) -> Result<(), IpcFailure> {
+        self.iterate().map(|_| ())
+    }
+
+    fn inputs(&self) -> u64 {
+        self.stats.samples
+    }
+
+    fn progress(&self) -> u64 {
+        self.stats.published
+    }
+
+    fn messages(&self) -> u64 {
+        self.stats.published + self.health_published()
+    }
+
+    fn report_stopping(&mut self) -> Result<(), IpcFailure> {
+        EstimatorProcess::report_stopping(self)
+    }
+}

@@ -10,12 +10,15 @@
 //!   event services that wake the event-driven loops, and waiting for peers.
 //!
 //! - [`health`]: the `Health` report each process publishes at 10 Hz;
+//! - [`driver`]: the main loop around a process's iteration (signals, a silent peer, the
+//!   steady-state samples, the last health report);
 //! - [`startup`]: the flags and start-up sequence every process binary shares.
 //!
 //! The loops themselves live in their crates (`plant::process`, `estimator_bridge::process`,
 //! `controller::process`, `actuator_bridge::process`).
 
 pub mod config;
+pub mod driver;
 pub mod health;
 pub mod ipc;
 pub mod realtime;
