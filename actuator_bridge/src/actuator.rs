@@ -10,6 +10,7 @@ use shared_types::{
     VehicleState, control_index,
 };
 
+use crate::safe_stop::{SafeStop, StopPath, StopState};
 use crate::settings::{ActuatorSettings, SettingsError};
 
 /// Nanoseconds per second.
@@ -74,6 +75,11 @@ pub struct ActuatorStats {
     /// Time spent in [`CommandMode::Fallback`] in finished episodes (ns); the running one is
     /// added by [`Actuator::time_in_fallback_ns`].
     pub fallback_ns: u64,
+    /// Time (ns of the step clock) of the first [`CommandMode::Fallback`] step, if any: with
+    /// a process clock, the time to fallback after a peer died.
+    pub first_fallback_ns: Option<u64>,
+    /// Time of the first [`CommandMode::Tracking`] step after the first fallback, if any.
+    pub first_tracking_after_fallback_ns: Option<u64>,
 }
 
 /// What the actuator keeps of the newest valid state.
@@ -84,6 +90,9 @@ struct StateSnap {
     v: f64,
     e: f64,
     d_phi: f64,
+    r: f64,
+    beta: f64,
+    omega_r: f64,
 }
 
 /// Plans to actuator commands at 1 kHz (DESIGN.md §5).
@@ -107,12 +116,19 @@ struct StateSnap {
 /// 4. **Controls.**
 ///    - `Tracking`, `Stale`: the plan's controls interpolated linearly at `s` ([`control_at`],
 ///      held beyond the ends).
-///    - `Fallback`: engine off, controlled braking at
-///      [`ActuatorSettings::fallback_decel_mps2`] ([`ActuatorSettings::braking_torques`]),
-///      steering `δ_plan(s) − clamp(k_e e + k_φ Δφ, ±hold_max_rad)` with `(e, Δφ)` from the
-///      newest state (no correction without one).
+///    - `Fallback`: the [`SafeStop`] on the newest state (dead-reckoned `s`): engine off,
+///      braking from [`ActuatorSettings::fallback_decel_mps2`] up to what the friction circle
+///      allows, in time for the curvature ahead (a braking-speed profile along the reference
+///      path), split so that the rear does not lock; steering along the reference path
+///      (curvature feed-forward and preview feedback), blended from the last plan's `δ(s)`
+///      over [`SafeStopSettings::blend_s`](crate::SafeStopSettings::blend_s). While the
+///      last plan still covers `s` its braking is a floor, and (with
+///      [`SafeStopSettings::follow_plan`](crate::SafeStopSettings::follow_plan)) its
+///      steering is kept while the car is above the braking-speed profile and not sliding;
+///      beyond the plan's end the safe stop needs nothing of it.
 ///    - `NoPlan`: braking at [`ActuatorSettings::no_plan_decel_mps2`] (default 0: zero
-///      torque), steering straight plus the same lateral hold.
+///      torque), steering straight plus the lateral hold
+///      ([`ActuatorSettings::hold_gain_e_radpm`]).
 ///
 ///    Then clamped to [`ActuatorSettings::limits`], and the rear torque split into engine
 ///    `≥ 0` and rear brake `≤ 0` ([`split_rear_torque`]).
@@ -128,8 +144,8 @@ struct StateSnap {
 #[derive(Debug, Clone)]
 pub struct Actuator {
     settings: ActuatorSettings,
-    /// Fallback braking `(τ_comb,r, τ_brakes,f)` (N m).
-    fallback_brake: (f64, f64),
+    /// The fallback's controller, with its tables for the reference path.
+    safe_stop: SafeStop,
     /// No-plan braking `(τ_comb,r, τ_brakes,f)` (N m).
     no_plan_brake: (f64, f64),
     /// The plan in force, if any (boxed: 5.8 kB, copied into in place).
@@ -140,19 +156,33 @@ pub struct Actuator {
     mode: CommandMode,
     /// Start of the running fallback episode.
     fallback_since_ns: Option<u64>,
+    /// When the running fallback episode began to blend its steering from the plan's.
+    blend_since_ns: Option<u64>,
     stats: ActuatorStats,
 }
 
 impl Actuator {
-    /// An actuator with no plan yet.
+    /// An actuator with no plan yet, whose safe stop follows the shipped racing line
+    /// ([`StopPath::builtin`]); see [`Actuator::with_path`] for another reference.
     ///
     /// # Errors
     ///
     /// The first bad setting ([`ActuatorSettings::validate`]).
     pub fn new(settings: ActuatorSettings) -> Result<Self, SettingsError> {
+        Self::with_path(settings, StopPath::builtin())
+    }
+
+    /// An actuator with no plan yet, whose safe stop follows `path` — the reference the
+    /// states' `(s, e, Δφ)` refer to (the estimator's and the controller's). Allocates the
+    /// safe stop's tables; nothing after this does.
+    ///
+    /// # Errors
+    ///
+    /// The first bad setting ([`ActuatorSettings::validate`]).
+    pub fn with_path(settings: ActuatorSettings, path: &StopPath) -> Result<Self, SettingsError> {
         settings.validate()?;
         Ok(Self {
-            fallback_brake: settings.braking_torques(settings.fallback_decel_mps2),
+            safe_stop: SafeStop::new(settings.safe_stop, settings.vehicle, settings.limits, path)?,
             no_plan_brake: settings.braking_torques(settings.no_plan_decel_mps2),
             settings,
             plan: Box::default(),
@@ -161,6 +191,7 @@ impl Actuator {
             seq: 0,
             mode: CommandMode::NoPlan,
             fallback_since_ns: None,
+            blend_since_ns: None,
             stats: ActuatorStats::default(),
         })
     }
@@ -168,6 +199,11 @@ impl Actuator {
     /// The settings.
     pub fn settings(&self) -> &ActuatorSettings {
         &self.settings
+    }
+
+    /// The fallback's safe stop.
+    pub fn safe_stop(&self) -> &SafeStop {
+        &self.safe_stop
     }
 
     /// Counters since construction.
@@ -261,9 +297,46 @@ impl Actuator {
         let u = match mode {
             CommandMode::Tracking | CommandMode::Stale => control_at(&self.plan, s),
             CommandMode::Fallback => {
-                let delta = control_at(&self.plan, s)[control_index::DELTA_RAD];
-                let (rear, front) = self.fallback_brake;
-                [delta + self.lateral_hold(), rear, front]
+                let u_plan = control_at(&self.plan, s);
+                let plan_end = self.plan.s0_m + (self.plan.nodes() - 1) as f64 * self.plan.ds_m;
+                let plan_brake = (s <= plan_end).then_some((
+                    u_plan[control_index::TAU_COMB_R_NM],
+                    u_plan[control_index::TAU_BRAKE_F_NM],
+                ));
+                // The steering blends from the plan's once the plan no longer covers the
+                // road, the car is down to the safe stop's profile, or it slides (|β| beyond
+                // `slide_rad`: the plan no longer describes the car); at once
+                // unless `follow_plan` is set.
+                let set = &self.settings.safe_stop;
+                let plan_holds = self.state.is_some_and(|st| {
+                    st.v > self.safe_stop.profile_at(s) && st.beta.abs() <= set.slide_rad
+                });
+                if self.blend_since_ns.is_none()
+                    && !(set.follow_plan && plan_holds && s <= plan_end)
+                {
+                    self.blend_since_ns = Some(now_ns);
+                }
+                let since_s = self
+                    .blend_since_ns
+                    .map_or(0.0, |t0| now_ns.saturating_sub(t0) as f64 / NS_PER_S);
+                let st = self.state.map(|st| StopState {
+                    s,
+                    v: st.v,
+                    e: st.e,
+                    d_phi: st.d_phi,
+                    r: st.r,
+                    beta: st.beta,
+                    omega_r: st.omega_r,
+                });
+                self.safe_stop
+                    .step(
+                        st.as_ref(),
+                        since_s,
+                        u_plan[control_index::DELTA_RAD],
+                        self.settings.fallback_decel_mps2,
+                        plan_brake,
+                    )
+                    .0
             }
             CommandMode::NoPlan => {
                 let (rear, front) = self.no_plan_brake;
@@ -278,12 +351,20 @@ impl Actuator {
             (true, None) => {
                 self.fallback_since_ns = Some(now_ns);
                 self.stats.fallback_episodes += 1;
+                self.stats.first_fallback_ns.get_or_insert(now_ns);
             }
             (false, Some(t0)) => {
                 self.stats.fallback_ns += now_ns.saturating_sub(t0);
                 self.fallback_since_ns = None;
+                self.blend_since_ns = None;
             }
             _ => {}
+        }
+        if mode == CommandMode::Tracking
+            && self.stats.first_fallback_ns.is_some()
+            && self.stats.first_tracking_after_fallback_ns.is_none()
+        {
+            self.stats.first_tracking_after_fallback_ns = Some(now_ns);
         }
         self.mode = mode;
         self.stats.ticks += 1;
@@ -331,6 +412,9 @@ impl Actuator {
             v: st.speed_mps,
             e: st.e_m,
             d_phi: st.dphi_rad,
+            r: st.yaw_rate_radps,
+            beta: st.sideslip_rad,
+            omega_r: st.omega_r_radps,
         });
     }
 

@@ -9,14 +9,20 @@
 //! The library logic of the `actuator_bridge` process, also called in-process by the
 //! lock-step simulator: [`Actuator`] dead-reckons `s` between states, interpolates the plan's
 //! controls there, splits and clamps them, and watches the plan's age: `Tracking` → `Stale`
-//! (still interpolating, flagged) → `Fallback` (engine off, controlled braking, the last
-//! plan's steering plus a lateral hold), and `NoPlan` before the first plan. It implements
+//! (still interpolating, flagged) → `Fallback` (the [`SafeStop`]: engine off, braking inside
+//! the friction circle and in time for the curves ahead, steering along the reference path,
+//! blended from the last plan's), and `NoPlan` before the first plan. It implements
 //! [`shared_types::rt::Task`]; nothing in `step` or `set_plan` allocates. See [`Actuator`] for
 //! the policies and [`ActuatorSettings`] for the thresholds and their defaults.
 
 mod actuator;
 pub mod process;
+mod safe_stop;
 mod settings;
 
 pub use actuator::{Actuator, ActuatorStats, PlanReject, Tick, control_at};
+pub use safe_stop::{
+    BUILTIN_MARGIN_M, SafeStop, SafeStopSettings, StopPath, StopPathError, StopPathFileError,
+    StopState, StopStep,
+};
 pub use settings::{ActuatorSettings, SettingsError};

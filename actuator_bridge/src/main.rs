@@ -13,10 +13,11 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use actuator_bridge::process::{ActuatorProcess, METRICS};
-use actuator_bridge::{Actuator, ActuatorSettings};
+use actuator_bridge::{Actuator, ActuatorSettings, BUILTIN_MARGIN_M, StopPath};
 use clap::Parser;
+use controller::reference::ReferenceFile;
 use latency::{Histograms, Report};
-use model::VehicleConfig;
+use model::{TireSets, VehicleConfig};
 use rt_process::driver::{DriveSettings, drive};
 use rt_process::startup::{Common, CommonArgs};
 use rt_process::{ProcessSettings, load_config, signal};
@@ -43,6 +44,11 @@ struct Args {
     /// Vehicle TOML file; default: the built-in config/vehicle.toml.
     #[arg(long, value_name = "FILE")]
     vehicle: Option<PathBuf>,
+    /// Reference file (the racing line the states refer to, which the fallback's safe stop
+    /// follows); default: the built-in config/reference/racing_line.json. Must be the
+    /// estimator's and the controller's.
+    #[arg(long, value_name = "FILE")]
+    reference: Option<PathBuf>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -54,6 +60,76 @@ struct File {
     process: ProcessSettings,
     #[serde(default)]
     actuator: ActuatorTable,
+    #[serde(default)]
+    safe_stop: SafeStopTable,
+}
+
+/// The `[safe_stop]` table: the fallback's safe stop (docs/faults.md). Every key is optional;
+/// a missing one keeps the default of `actuator_bridge::SafeStopSettings`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SafeStopTable {
+    base_decel_mps2: Option<f64>,
+    mu: Option<f64>,
+    grip_use: Option<f64>,
+    preview_time_s: Option<f64>,
+    preview_min_m: Option<f64>,
+    damping: Option<f64>,
+    yaw_damping_s: Option<f64>,
+    steer_feedback_max_rad: Option<f64>,
+    blend_s: Option<f64>,
+    follow_plan: Option<bool>,
+    edge_margin_m: Option<f64>,
+    corner_grip_share: Option<f64>,
+    profile_brake_share: Option<f64>,
+    profile_band_mps: Option<f64>,
+    low_speed_mps: Option<f64>,
+    low_speed_decel_mps2: Option<f64>,
+    hold_speed_mps: Option<f64>,
+    hold_decel_mps2: Option<f64>,
+    sideslip_limit_rad: Option<f64>,
+    sideslip_gain: Option<f64>,
+    slide_rad: Option<f64>,
+    rear_slip_limit: Option<f64>,
+}
+
+impl SafeStopTable {
+    /// `settings` with the keys given here.
+    fn apply(&self, settings: &mut ActuatorSettings) {
+        let set = &mut settings.safe_stop;
+        if let Some(v) = self.base_decel_mps2 {
+            settings.fallback_decel_mps2 = v;
+        }
+        for (key, field) in [
+            (self.mu, &mut set.mu),
+            (self.grip_use, &mut set.grip_use),
+            (self.preview_time_s, &mut set.preview_time_s),
+            (self.preview_min_m, &mut set.preview_min_m),
+            (self.damping, &mut set.damping),
+            (self.yaw_damping_s, &mut set.yaw_damping_s),
+            (self.steer_feedback_max_rad, &mut set.steer_feedback_max_rad),
+            (self.blend_s, &mut set.blend_s),
+            (self.edge_margin_m, &mut set.edge_margin_m),
+            (self.corner_grip_share, &mut set.corner_grip_share),
+            (self.profile_brake_share, &mut set.profile_brake_share),
+            (self.profile_band_mps, &mut set.profile_band_mps),
+            (self.low_speed_mps, &mut set.low_speed_mps),
+            (self.low_speed_decel_mps2, &mut set.low_speed_decel_mps2),
+            (self.hold_speed_mps, &mut set.hold_speed_mps),
+            (self.hold_decel_mps2, &mut set.hold_decel_mps2),
+            (self.sideslip_limit_rad, &mut set.sideslip_limit_rad),
+            (self.sideslip_gain, &mut set.sideslip_gain),
+            (self.slide_rad, &mut set.slide_rad),
+            (self.rear_slip_limit, &mut set.rear_slip_limit),
+        ] {
+            if let Some(v) = key {
+                *field = v;
+            }
+        }
+        if let Some(v) = self.follow_plan {
+            set.follow_plan = v;
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -107,8 +183,18 @@ fn run(args: Args) -> Result<(), String> {
         Some(p) => VehicleConfig::load(p).map_err(|e| e.to_string())?,
         None => VehicleConfig::builtin(),
     };
-    let actuator = Actuator::new(ActuatorSettings::for_vehicle(&vehicle))
-        .map_err(|e| format!("actuator settings: {e}"))?;
+    let mut settings =
+        ActuatorSettings::for_vehicle_and_tires(&vehicle, &TireSets::builtin().nominal);
+    file.safe_stop.apply(&mut settings);
+    let reference = match &args.reference {
+        Some(p) => ReferenceFile::load(p).map_err(|e| e.to_string())?,
+        None => ReferenceFile::builtin(),
+    };
+    let stop_path =
+        StopPath::from_reference_file(&reference, "the reference file", BUILTIN_MARGIN_M)
+            .map_err(|e| e.to_string())?;
+    let actuator = Actuator::with_path(settings, &stop_path)
+        .map_err(|e| format!("{file_name}: actuator settings: {e}"))?;
 
     if args.common.check_config {
         rt_process::startup::print_checked(NAME, &file_name, &common);
@@ -174,6 +260,8 @@ fn run(args: Args) -> Result<(), String> {
             "plans_accepted": a.plans_accepted,
             "plans_rejected": a.plans_rejected,
             "fallback_episodes": a.fallback_episodes,
+            "first_fallback_ns": a.first_fallback_ns,
+            "first_tracking_after_fallback_ns": a.first_tracking_after_fallback_ns,
         },
         "steady_state": {
             "loop_allocations": allocs,

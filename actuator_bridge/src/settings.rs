@@ -1,15 +1,17 @@
 //! Settings of the [`Actuator`](crate::Actuator): plan-age thresholds, dead reckoning, the
 //! fallback's braking and lateral hold, and the vehicle it commands.
 
-use model::{ActuatorLimits, Vehicle, VehicleConfig};
+use model::{ActuatorLimits, TireParams, TireSets, Vehicle, VehicleConfig};
+
+use crate::safe_stop::SafeStopSettings;
 pub use shared_types::setting::SettingsError;
 use shared_types::setting::{non_negative, positive};
 
 /// Settings of the [`Actuator`](crate::Actuator), with the reason for each default.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActuatorSettings {
-    /// Chassis parameters for the fallback's braking torques (`m`, `a`, `b`, `r_w`). Default:
-    /// the shipped `config/vehicle.toml`.
+    /// Chassis parameters for the fallback's braking and steering (`m`, `a`, `b`, `h_cg`,
+    /// `r_w`, `g`). Default: the shipped `config/vehicle.toml`.
     pub vehicle: Vehicle,
     /// Every command is clamped into these limits. Default: the shipped `config/vehicle.toml`.
     pub limits: ActuatorLimits,
@@ -28,16 +30,20 @@ pub struct ActuatorSettings {
     /// exists to bridge the 4–10 ms between states at 1 kHz, not to stand in for a silent
     /// estimator.
     pub max_dead_reckoning_ns: u64,
-    /// Deceleration of the fallback's controlled braking (m/s², ≥ 0). Default 4 m/s²: firm but
-    /// well inside the ≈ 10 m/s² the dry tires give, so it leaves grip for steering in a turn
-    /// and stays below the wet patch's ≈ 7 m/s².
+    /// The safe stop's base deceleration (m/s², ≥ 0): what it brakes at where the road ahead
+    /// asks for no more (the straights, far from a turn). Default 4 m/s²: firm, and well
+    /// inside the ≈ 6 m/s² the safe stop allows itself on a wet road, so the rear keeps its
+    /// side force; near the braking-speed profile it brakes up to the friction circle's limit.
     pub fallback_decel_mps2: f64,
     /// Deceleration (m/s², ≥ 0) before the first plan
     /// ([`CommandMode::NoPlan`](shared_types::CommandMode::NoPlan)). Default 0 (coast, zero
     /// torque): the lock-step simulator starts the car rolling and the first plan is one tick
     /// away. Set it to `fallback_decel_mps2` to brake instead (e.g. to hold a car on the grid).
     pub no_plan_decel_mps2: f64,
-    /// Lateral hold in `Fallback` and `NoPlan`: the steering gets
+    /// The safe stop of `Fallback` (path following and braking; see
+    /// [`SafeStop`](crate::SafeStop)).
+    pub safe_stop: SafeStopSettings,
+    /// Lateral hold in `NoPlan`: the steering gets
     /// `−clamp(k_e e + k_φ Δφ, ±hold_max_rad)` from the newest state. `k_e` (rad per m).
     /// Default 0.01 rad/m: for the kinematic bicycle `ë + (v k_φ / L) ė + (v² k_e / L) e = 0`
     /// this is `ω_n = v sqrt(k_e / L)` ≈ 1.5 rad/s at 25 m/s, a gentle correction on top of
@@ -58,8 +64,16 @@ impl Default for ActuatorSettings {
 }
 
 impl ActuatorSettings {
-    /// The default policy for the vehicle `config` (chassis and limits).
+    /// The default policy for the vehicle `config` (chassis and limits), with the shipped
+    /// nominal tires' cornering stiffnesses (config/tires.toml).
     pub fn for_vehicle(config: &VehicleConfig) -> Self {
+        Self::for_vehicle_and_tires(config, &TireSets::builtin().nominal)
+    }
+
+    /// The default policy for the vehicle `config` with the tires `tires` (the safe stop
+    /// assumes their lower friction, and their cornering stiffnesses set its understeer
+    /// gradient).
+    pub fn for_vehicle_and_tires(config: &VehicleConfig, tires: &TireParams) -> Self {
         Self {
             vehicle: config.chassis,
             limits: config.limits,
@@ -68,6 +82,7 @@ impl ActuatorSettings {
             max_dead_reckoning_ns: 100_000_000,
             fallback_decel_mps2: 4.0,
             no_plan_decel_mps2: 0.0,
+            safe_stop: SafeStopSettings::for_tires(tires),
             hold_gain_e_radpm: 0.01,
             hold_gain_dphi: 0.2,
             hold_max_rad: 0.1,
@@ -99,6 +114,8 @@ impl ActuatorSettings {
         positive("vehicle.a", veh.a)?;
         positive("vehicle.b", veh.b)?;
         positive("vehicle.r_w", veh.r_w)?;
+        positive("vehicle.g", veh.g)?;
+        non_negative("vehicle.h_cg", veh.h_cg)?;
         let lim = &self.limits;
         for (field, r) in [
             ("limits.delta", &lim.delta),
@@ -135,6 +152,7 @@ impl ActuatorSettings {
         non_negative("hold_gain_e_radpm", self.hold_gain_e_radpm)?;
         non_negative("hold_gain_dphi", self.hold_gain_dphi)?;
         non_negative("hold_max_rad", self.hold_max_rad)?;
+        self.safe_stop.validate()?;
         for (field, decel) in [
             ("fallback_decel_mps2", self.fallback_decel_mps2),
             ("no_plan_decel_mps2", self.no_plan_decel_mps2),

@@ -251,12 +251,21 @@ fn invalid_and_old_plans_are_ignored_and_the_old_plan_kept() {
         .unwrap();
 }
 
+/// Braking `(decel m/s², rear share)` of a command.
+fn braking(out: &ActuatorCommand, veh: &model::Vehicle) -> (f64, f64) {
+    let force = -(out.tau_comb_r_nm + out.tau_brake_f_nm) / veh.r_w;
+    (
+        force / veh.m,
+        out.tau_comb_r_nm / (out.tau_comb_r_nm + out.tau_brake_f_nm),
+    )
+}
+
 #[test]
-fn fallback_brakes_at_the_stated_deceleration_with_the_engine_off() {
+fn fallback_is_the_safe_stop_engine_off_braking_inside_the_friction_circle() {
     let settings = ActuatorSettings::default();
     let veh = settings.vehicle;
     let mut act = Actuator::new(settings).unwrap();
-    // A plan at full throttle, steering 0.05 rad.
+    // A plan at full throttle, steering 0.05 rad, from the start of the main straight.
     let t = 1_000 * MS;
     act.set_plan(&plan(1, t, 0.0, 3.0, 33, |_| [0.05, 3500.0, 0.0]), t)
         .unwrap();
@@ -266,23 +275,85 @@ fn fallback_brakes_at_the_stated_deceleration_with_the_engine_off() {
     assert_eq!(out.mode(), Ok(CommandMode::Fallback));
     assert_eq!(out.validate(), Ok(()));
     assert_eq!(out.tau_engine_nm, 0.0);
-    let force = -(out.tau_comb_r_nm + out.tau_brake_f_nm) / veh.r_w;
-    assert!(close(force / veh.m, 4.0), "{} m/s²", force / veh.m);
-    // Split by static axle load: front/rear = b/a.
-    assert!(close(
-        out.tau_brake_f_nm / out.tau_brake_r_nm,
-        veh.b / veh.a
-    ));
+    // 25 m/s far from the next turn (below the braking-speed profile): the base 4 m/s²,
+    // split front-heavy (the rear unloads under braking), never more than the circle allows.
+    let stop = act.safe_stop();
+    assert!(25.0 < stop.profile_at(30.0), "{}", stop.profile_at(30.0));
+    let (decel, rear_share) = braking(&out, &veh);
+    assert!((decel - 4.0).abs() < 1e-6, "{decel} m/s²");
+    assert!(rear_share < veh.a / veh.wheelbase(), "{rear_share}");
     assert_eq!(out.tau_brake_r_nm, out.tau_comb_r_nm);
-    // The last plan's steering with the lateral hold: 0.05 − (0.01·1.5 + 0.2·0.02).
-    assert!(close(out.delta_rad, 0.05 - 0.019), "{}", out.delta_rad);
-    // A large error is corrected by at most 0.1 rad.
+    // The steering starts at the plan's (no step) and blends to the path follower's, which
+    // steers the car (1.5 m left of the line) back to the right.
+    assert!(close(out.delta_rad, 0.05), "{}", out.delta_rad);
+    let later = t + 1_100 * MS;
     act.step(
-        t + 451 * MS,
-        Some(&state(2, t + 451 * MS, 30.0, 25.0, -30.0, -1.0)),
+        later,
+        Some(&state(2, later, 45.0, 25.0, 1.5, 0.02)),
         &mut out,
     );
-    assert!(close(out.delta_rad, 0.15), "{}", out.delta_rad);
+    assert_eq!(out.mode(), Ok(CommandMode::Fallback));
+    assert!(out.delta_rad < 0.0, "{}", out.delta_rad);
+    // A wild state is corrected by at most the feedback limit around the feed-forward.
+    act.step(
+        later + MS,
+        Some(&state(3, later + MS, 45.0, 25.0, -30.0, -1.0)),
+        &mut out,
+    );
+    let max = act.settings().safe_stop.steer_feedback_max_rad;
+    assert!(
+        out.delta_rad > 0.0 && out.delta_rad <= max + 0.02,
+        "{}",
+        out.delta_rad
+    );
+}
+
+#[test]
+fn past_the_plan_the_safe_stop_steers_for_the_curve_and_brakes_for_it() {
+    let mut act = actuator();
+    let veh = act.settings().vehicle;
+    // A short straight plan that ends long before turn 1's apex (s ≈ 215 m).
+    let t = 1_000 * MS;
+    act.set_plan(&plan(1, t, 100.0, 3.0, 5, |_| [0.0, 0.0, 0.0]), t)
+        .unwrap();
+    let mut out = ActuatorCommand::default();
+    // The blend from the plan's steering begins where the plan ends, and takes 0.5 s.
+    let now = t + 2_000 * MS;
+    act.step(now, Some(&state(1, now, 215.0, 16.5, 0.0, 0.0)), &mut out);
+    assert_eq!(out.mode(), Ok(CommandMode::Fallback));
+    assert_eq!(out.delta_rad, 0.0, "the plan's last steering");
+    // On the safe stop's lateral target, yawing with the path.
+    let now = now + 600 * MS;
+    let e_t = act.safe_stop().target_at(215.0);
+    let mut st = state(2, now, 215.0, 16.5, e_t, 0.0);
+    st.yaw_rate_radps = 16.5 * 0.031;
+    act.step(now, Some(&st), &mut out);
+    // Steady-state steering for the apex's curvature at 16.5 m/s: (L + K_us v²) κ.
+    let stop = act.safe_stop();
+    let kappa = 0.031;
+    let ss = (veh.wheelbase() + stop.understeer_gradient() * 16.5 * 16.5) * kappa;
+    assert!(
+        (out.delta_rad - ss).abs() < 0.2 * ss,
+        "{} vs {ss}",
+        out.delta_rad
+    );
+    // Above the corner's profile the brakes go to what the circle leaves beside the lateral
+    // demand (v² κ ≈ 8.4 m/s² of ≈ 9.5), less than on a straight.
+    assert!(16.5 > stop.profile_at(215.0), "{}", stop.profile_at(215.0));
+    let (decel, _) = braking(&out, &veh);
+    assert!(decel > 0.5 && decel < stop.max_decel(0.0), "{decel}");
+    // Standstill: held with the brakes.
+    act.step(
+        now + MS,
+        Some(&state(2, now + MS, 215.0, 0.1, 0.0, 0.0)),
+        &mut out,
+    );
+    let (decel, _) = braking(&out, &veh);
+    assert!(
+        close(decel, act.settings().safe_stop.hold_decel_mps2),
+        "{decel}"
+    );
+    assert_eq!(out.tau_engine_nm, 0.0);
 }
 
 #[test]
@@ -367,8 +438,50 @@ fn bad_settings_are_refused() {
             },
             "hold_gain_dphi",
         ),
+        (
+            ActuatorSettings {
+                safe_stop: actuator_bridge::SafeStopSettings {
+                    grip_use: 1.2,
+                    ..d.safe_stop
+                },
+                ..d
+            },
+            "safe_stop.grip_use",
+        ),
+        (
+            ActuatorSettings {
+                safe_stop: actuator_bridge::SafeStopSettings {
+                    preview_time_s: 0.0,
+                    ..d.safe_stop
+                },
+                ..d
+            },
+            "safe_stop.preview_time_s",
+        ),
     ];
     for (s, field) in cases {
         assert_eq!(Actuator::new(s).unwrap_err().field, field);
+    }
+}
+
+#[test]
+fn fallback_commands_are_valid_whatever_valid_state_it_is_fed() {
+    let mut act = actuator();
+    let t = 1_000 * MS;
+    act.set_plan(&plan(1, t, 0.0, 3.0, 33, ramp), t).unwrap();
+    let mut out = ActuatorCommand::default();
+    let mut seq = 0;
+    for &x in &[0.0, 1e-300, 1.0, -1.0, 1e6, -1e6, 1e300, -1e300] {
+        seq += 1;
+        let now = t + (500 + seq) * MS;
+        let mut st = state(seq, now, x, x.abs(), x, x);
+        st.yaw_rate_radps = x;
+        st.sideslip_rad = x;
+        st.omega_r_radps = x;
+        st.d_fz_n = x;
+        act.step(now, Some(&st), &mut out);
+        assert_eq!(out.mode(), Ok(CommandMode::Fallback), "{x}");
+        assert_eq!(out.validate(), Ok(()), "{x}: {out:?}");
+        assert_eq!(out.tau_engine_nm, 0.0, "{x}");
     }
 }

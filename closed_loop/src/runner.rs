@@ -7,7 +7,7 @@
 
 use crate::faults::{FaultError, FaultPlan, FaultReport, Injector, InsFate, TickFate};
 use crate::metrics::Extremes;
-use actuator_bridge::{Actuator, ActuatorSettings};
+use actuator_bridge::{Actuator, ActuatorSettings, StopPath};
 use controller::planner::Planner;
 use controller::qp::QpStatus;
 use controller::reference::Reference;
@@ -328,8 +328,15 @@ pub fn run_with_faults(
         EstimatorSettings::for_vehicle(&world.vehicle.chassis),
     )
     .map_err(RunError::Estimator)?;
-    let mut actuator =
-        Actuator::new(ActuatorSettings::for_vehicle(&world.vehicle)).map_err(RunError::Actuator)?;
+    // The actuator's safe stop follows the racing line the states refer to, within the
+    // reference's bounds.
+    let stop_path = StopPath::from_reference(&world.reference)
+        .map_err(|_| RunError::Spec("the reference is not a valid stop path"))?;
+    let mut actuator = Actuator::with_path(
+        ActuatorSettings::for_vehicle_and_tires(&world.vehicle, &world.nominal),
+        &stop_path,
+    )
+    .map_err(RunError::Actuator)?;
     let start = world.initial_state(spec.start_s_m, spec.initial_speed_offset_mps);
     let mut start_state = VehicleState::default();
     estimator

@@ -117,22 +117,68 @@ fn a_controller_killed_on_the_back_straight_stops_the_car_on_track() {
     assert!(r.min_margin_m > 0.0 && r.max_abs_beta_rad < 0.2, "{r:?}");
 }
 
-/// Known failure (docs/faults.md): the fallback's 4 m/s² braking and its steering (the last
-/// plan's, held beyond its 96 m horizon, plus a lateral hold of at most 0.1 rad) do not stop
-/// the car on track from most points of the lap: it reaches a turn too fast, or drifts off
-/// once past the plan's horizon.
+/// The sweep of issue 8: killed every 2 s over the out-lap and the flying lap, the actuator's
+/// safe stop brings the car to a standstill on track every time, without spinning (two
+/// laps, so that crossing the line does not end a run before the car stops). Two threads.
 #[test]
-#[ignore = "known failure of the actuator's fallback policy; see docs/faults.md"]
 fn a_killed_controller_stops_the_car_on_track_from_anywhere_on_the_lap() {
-    let mut failures = Vec::new();
-    for k in 0..15 {
-        let t = 2.0 + 2.0 * k as f64;
-        let r = run_nominal_dry("killed", killed_at(t, None), 1, t + 20.0);
-        if r.verdict != Verdict::StoppedOnTrack || r.max_abs_beta_rad >= 0.2 {
-            failures.push((t, r.outcome));
-        }
-    }
+    let kill_times: Vec<f64> = (0..15).map(|k| 2.0 + 2.0 * k as f64).collect();
+    let results: Vec<(f64, CaseResult)> = std::thread::scope(|scope| {
+        let halves: Vec<_> = kill_times
+            .chunks(8)
+            .map(|chunk| {
+                scope.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|&t| {
+                            (
+                                t,
+                                run_nominal_dry("killed", killed_at(t, None), 2, t + 20.0),
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        halves.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    let failures: Vec<_> = results
+        .iter()
+        .filter(|(_, r)| {
+            r.verdict != Verdict::StoppedOnTrack
+                || r.max_abs_beta_rad >= 0.2
+                || r.min_margin_m <= 0.0
+                || !r.faults.went_fallback
+        })
+        .map(|(t, r)| (*t, r.outcome, r.max_abs_beta_rad, r.min_margin_m))
+        .collect();
     assert!(failures.is_empty(), "{failures:?}");
+}
+
+/// The wet oval (the nominal MPC itself spins on the wet patch at ≈ 8.5 s, s ≈ 543 m):
+/// killed in turn 2 before the patch (5 s) and just before the car reaches it (7 s), the
+/// safe stop stops the car on track without spinning. Killed on the back straight (3 s) or
+/// on the patch itself (7.5 s) it does not; see docs/faults.md.
+#[test]
+fn a_controller_killed_just_before_the_wet_patch_stops_the_car_on_track() {
+    let lab = Lab::builtin(VehicleConfig::builtin()).unwrap();
+    let wet = Scenario::resolve("wet", lab.world.track.lap_length()).unwrap();
+    let controller = ControllerConfig::paper(ControllerKind::Nominal);
+    for t in [5.0, 7.0] {
+        let case = Case {
+            name: "killed before the wet patch",
+            faults: killed_at(t, None),
+            laps: 2,
+            max_time_s: t + 20.0,
+        };
+        let r = run_case(&lab, &controller, &wet, &case).unwrap();
+        assert_eq!(r.verdict, Verdict::StoppedOnTrack, "killed at {t} s: {r:?}");
+        assert!(
+            r.min_margin_m > 0.0 && r.max_abs_beta_rad < 0.3,
+            "killed at {t} s: {r:?}"
+        );
+        assert!(r.faults.final_speed_mps < 1.0, "{:?}", r.faults);
+    }
 }
 
 #[test]

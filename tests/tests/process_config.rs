@@ -59,6 +59,19 @@ fn bad_configuration_is_a_clear_error() {
         "{err}"
     );
 
+    // The actuator's safe stop: a value out of range and an unknown key.
+    let grip = config_file("grip.toml", "[safe_stop]\ngrip_use = 1.5\n");
+    let (code, err) = run("actuator_bridge", &["--config", grip.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("grip.toml") && err.contains("safe_stop.grip_use") && err.contains("(0, 1]"),
+        "{err}"
+    );
+    let key = config_file("stop_key.toml", "[safe_stop]\nmu_road = 0.9\n");
+    let (code, err) = run("actuator_bridge", &["--config", key.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("unknown field `mu_road`"), "{err}");
+
     let typo = config_file("typo.toml", "[estimator]\nwake_timeout = 5\n");
     let (code, err) = run("estimator_bridge", &["--config", typo.to_str().unwrap()]);
     assert_eq!(code, Some(1), "{err}");

@@ -27,6 +27,8 @@ fn nominal_dry_lap_over_iceoryx2_with_a_report_from_every_process() {
         compare_lockstep: false,
         json: None,
         vehicle: Default::default(),
+        kill_controller_after_s: None,
+        restart_controller_after_s: None,
     };
     let summary = run_stack(&args).expect("the stack runs");
     ramp::cmd::stack::print_summary(&summary);

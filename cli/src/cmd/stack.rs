@@ -86,6 +86,25 @@ pub struct Args {
     pub json: Option<PathBuf>,
     #[command(flatten)]
     pub vehicle: VehicleArg,
+    /// Fault injection (issue 8): SIGKILL the controller this long [s of wall time] after the
+    /// car is released (the actuator's first `Running` health report).
+    #[arg(long, value_name = "S")]
+    pub kill_controller_after_s: Option<f64>,
+    /// With `--kill-controller-after-s`: start a new controller this long [s] after the kill.
+    #[arg(long, value_name = "S", requires = "kill_controller_after_s")]
+    pub restart_controller_after_s: Option<f64>,
+}
+
+/// What `--kill-controller-after-s` did, in `CLOCK_MONOTONIC` ns (the clock every process
+/// stamps by, so comparable with the actuator's `first_fallback_ns`).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct ControllerKill {
+    /// When the car was released (the actuator's first `Running` report was received).
+    pub released_ns: u64,
+    /// When the SIGKILL was sent.
+    pub killed_ns: u64,
+    /// When the new controller was started, if it was.
+    pub restarted_ns: Option<u64>,
 }
 
 /// What one process left behind.
@@ -154,6 +173,8 @@ pub struct StackSummary {
     pub lockstep: Option<serde_json::Value>,
     /// The health reports of each process, in [`PROCESSES`] order.
     pub health: Vec<HealthSummary>,
+    /// The controller kill and restart, if asked for.
+    pub controller_kill: Option<ControllerKill>,
 }
 
 impl StackSummary {
@@ -319,60 +340,62 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
 
     let began = Instant::now();
     let mut children: Vec<(&str, Child, PathBuf)> = Vec::new();
+    let spawn_one = |k: usize, p: &'static str, log: &Path| -> anyhow::Result<Child> {
+        let out =
+            std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+        let err = out.try_clone()?;
+        let mut cmd = Command::new(bin_dir.join(p));
+        cmd.arg("--service-prefix")
+            .arg(&prefix)
+            .arg("--iceoryx2-prefix")
+            .arg(&args.iceoryx2_prefix)
+            .arg("--report-dir")
+            .arg(&args.report_dir)
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err);
+        if args.pin {
+            cmd.arg("--cpu").arg(if k < 2 { "1" } else { "0" });
+        }
+        if args.rt {
+            let prio = match p {
+                "actuator_bridge" => "80",
+                "plant_sim" => "75",
+                "estimator_bridge" => "70",
+                _ => "60",
+            };
+            cmd.arg("--fifo-priority").arg(prio);
+        }
+        if let Some(v) = &args.vehicle.path {
+            cmd.arg("--vehicle").arg(v);
+        }
+        match p {
+            "controller" => {
+                cmd.arg("--controller").arg(kind.name());
+                cmd.arg("--backend").arg(&args.backend);
+                if let Some(r) = args.rate_hz {
+                    cmd.arg("--rate-hz").arg(r.to_string());
+                }
+            }
+            "plant_sim" => {
+                cmd.arg("--scenario")
+                    .arg(&args.scenario)
+                    .arg("--laps")
+                    .arg(args.laps.to_string())
+                    .arg("--max-time-s")
+                    .arg(args.max_time_s.to_string())
+                    // `=`: the numbers may start with '-'.
+                    .arg(format!("--start={start}"));
+            }
+            _ => {}
+        }
+        cmd.spawn()
+            .with_context(|| format!("starting {}", bin_dir.join(p).display()))
+    };
     let spawn_all = |children: &mut Vec<(&str, Child, PathBuf)>| -> anyhow::Result<()> {
         for (k, p) in PROCESSES.iter().enumerate() {
             let log = args.report_dir.join(format!("{p}.log"));
-            let out = std::fs::File::create(&log)
-                .with_context(|| format!("creating {}", log.display()))?;
-            let err = out.try_clone()?;
-            let mut cmd = Command::new(bin_dir.join(p));
-            cmd.arg("--service-prefix")
-                .arg(&prefix)
-                .arg("--iceoryx2-prefix")
-                .arg(&args.iceoryx2_prefix)
-                .arg("--report-dir")
-                .arg(&args.report_dir)
-                .stdin(Stdio::null())
-                .stdout(out)
-                .stderr(err);
-            if args.pin {
-                cmd.arg("--cpu").arg(if k < 2 { "1" } else { "0" });
-            }
-            if args.rt {
-                let prio = match *p {
-                    "actuator_bridge" => "80",
-                    "plant_sim" => "75",
-                    "estimator_bridge" => "70",
-                    _ => "60",
-                };
-                cmd.arg("--fifo-priority").arg(prio);
-            }
-            if let Some(v) = &args.vehicle.path {
-                cmd.arg("--vehicle").arg(v);
-            }
-            match *p {
-                "controller" => {
-                    cmd.arg("--controller").arg(kind.name());
-                    cmd.arg("--backend").arg(&args.backend);
-                    if let Some(r) = args.rate_hz {
-                        cmd.arg("--rate-hz").arg(r.to_string());
-                    }
-                }
-                "plant_sim" => {
-                    cmd.arg("--scenario")
-                        .arg(&args.scenario)
-                        .arg("--laps")
-                        .arg(args.laps.to_string())
-                        .arg("--max-time-s")
-                        .arg(args.max_time_s.to_string())
-                        // `=`: the numbers may start with '-'.
-                        .arg(format!("--start={start}"));
-                }
-                _ => {}
-            }
-            let child = cmd
-                .spawn()
-                .with_context(|| format!("starting {}", bin_dir.join(p).display()))?;
+            let child = spawn_one(k, p, &log)?;
             children.push((p, child, log));
         }
         Ok(())
@@ -395,8 +418,20 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
     let plant = children.len() - 1;
     let mut early: Option<(String, Option<i32>, PathBuf)> = None;
     let mut plant_exit = None;
+    let ctrl = PROCESSES
+        .iter()
+        .position(|p| *p == "controller")
+        .expect("the controller is one of the processes");
+    let mut kill = args
+        .kill_controller_after_s
+        .map(|_| ControllerKill::default());
+    // Whether the controller is dead on purpose (killed, not yet restarted).
+    let mut ctrl_dead = false;
     'wait: while began.elapsed() < limit {
         for (k, (p, c, log)) in children.iter_mut().enumerate() {
+            if k == ctrl && ctrl_dead {
+                continue;
+            }
             if let Ok(Some(status)) = c.try_wait() {
                 if k == plant {
                     plant_exit = Some(status.code());
@@ -407,7 +442,48 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
             }
         }
         drain_health(&mut health);
-        std::thread::sleep(Duration::from_millis(50));
+        if let (Some(after), Some(kill)) = (args.kill_controller_after_s, kill.as_mut()) {
+            let now = shared_types::rt::now_ns();
+            let actuator_running = health.iter().any(|h| {
+                h.process == "actuator_bridge" && h.last_state.as_deref() == Some("running")
+            });
+            if kill.released_ns == 0 && actuator_running {
+                kill.released_ns = now;
+            }
+            if kill.released_ns > 0
+                && kill.killed_ns == 0
+                && now >= kill.released_ns + (after * 1e9) as u64
+            {
+                let c = &mut children[ctrl].1;
+                let _ = c.kill(); // SIGKILL: no cleanup of its own.
+                let _ = c.wait();
+                kill.killed_ns = shared_types::rt::now_ns();
+                ctrl_dead = true;
+                eprintln!("ramp stack: SIGKILLed the controller");
+            }
+            if let Some(again) = args.restart_controller_after_s
+                && ctrl_dead
+                && kill.restarted_ns.is_none()
+                && now >= kill.killed_ns + (again * 1e9) as u64
+            {
+                let log = args.report_dir.join("controller.restarted.log");
+                match spawn_one(ctrl, "controller", &log) {
+                    Ok(child) => {
+                        children[ctrl] = ("controller", child, log);
+                        kill.restarted_ns = Some(shared_types::rt::now_ns());
+                        ctrl_dead = false;
+                        eprintln!("ramp stack: restarted the controller");
+                    }
+                    Err(e) => {
+                        for (_, c, _) in &mut children {
+                            stop(c, Duration::from_secs(2));
+                        }
+                        return Err(e);
+                    }
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(if kill.is_some() { 5 } else { 50 }));
     }
     let mut processes = Vec::new();
     for (k, (p, c, log)) in children.iter_mut().enumerate() {
@@ -473,6 +549,7 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
         processes,
         lockstep,
         health,
+        controller_kill: kill,
     })
 }
 

@@ -1,0 +1,121 @@
+//! Issue 8 over the real processes: `ramp stack` runs `plant_sim`, `estimator_bridge`,
+//! `controller` and `actuator_bridge` over iceoryx2 (nominal MPC, dry, starting 30 m before
+//! the line) and SIGKILLs the `controller` 2 s after the car is released, at ≈ 33 m/s on the
+//! main straight. The actuator bridge must fall back within its 400 ms plan-age threshold
+//! and its safe stop must stop the car on track (the plant's outcome); restarted, the new
+//! controller's plans must bring the actuator back to tracking and the car must complete
+//! its lap (restarted 1 s after the kill). The two runs share the machine's two cores, so they run one at a time (≈ 20 s
+//! and ≈ 30 s of wall time).
+
+use std::sync::Mutex;
+
+use ramp::cmd::stack::{Args, StackSummary, run_stack};
+
+/// The actuator's expiry threshold [ns].
+const EXPIRE_NS: f64 = 400e6;
+
+/// One stack at a time: each is four real-time processes.
+static STACK: Mutex<()> = Mutex::new(());
+
+fn run(name: &str, restart_after_s: Option<f64>, max_time_s: f64) -> StackSummary {
+    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
+    let bin_dir = ramp_tests::stack_bin_dir();
+    let report_dir = std::env::temp_dir().join(format!("ramp-{name}-test-{}", std::process::id()));
+    let args = Args {
+        scenario: "dry".to_owned(),
+        controller: "nominal".to_owned(),
+        laps: 1,
+        start_s: 550.0,
+        rate_hz: None,
+        backend: "condensed-ipm".to_owned(),
+        max_time_s,
+        report_dir: report_dir.clone(),
+        bin_dir: Some(bin_dir),
+        service_prefix: Some(format!("ramp-test/{}/{name}", std::process::id())),
+        iceoryx2_prefix: "ramp_test_".to_owned(),
+        pin: false,
+        rt: false,
+        compare_lockstep: false,
+        json: None,
+        vehicle: Default::default(),
+        kill_controller_after_s: Some(2.0),
+        restart_controller_after_s: restart_after_s,
+    };
+    let summary = run_stack(&args).expect("the stack runs");
+    ramp::cmd::stack::print_summary(&summary);
+    let _ = std::fs::remove_dir_all(&report_dir);
+    summary
+}
+
+/// `(first fallback, first tracking after it)` of the actuator's report [ns].
+fn actuator_times(summary: &StackSummary) -> (Option<u64>, Option<u64>) {
+    let extra = &summary
+        .report("actuator_bridge")
+        .expect("actuator report")
+        .extra;
+    let a = &extra["actuator"];
+    (
+        a["first_fallback_ns"].as_u64(),
+        a["first_tracking_after_fallback_ns"].as_u64(),
+    )
+}
+
+fn check_fallback(summary: &StackSummary) -> u64 {
+    let kill = summary.controller_kill.expect("the controller was killed");
+    assert!(
+        kill.killed_ns > kill.released_ns && kill.released_ns > 0,
+        "{kill:?}"
+    );
+    let (fallback, _) = actuator_times(summary);
+    let fallback = fallback.expect("the actuator fell back");
+    // The last plan's state is at most a controller period and the plan's trip older than
+    // the kill; the actuator expires it 400 ms after that state, at its next 1 ms tick.
+    let after = fallback as f64 - kill.killed_ns as f64;
+    eprintln!("fallback {:.1} ms after the SIGKILL", after * 1e-6);
+    assert!(
+        (EXPIRE_NS - 100e6..=EXPIRE_NS + 20e6).contains(&after),
+        "fallback {:.1} ms after the kill",
+        after * 1e-6
+    );
+    fallback
+}
+
+#[test]
+fn a_sigkilled_controller_falls_back_and_the_car_stops_on_track() {
+    let summary = run("ctrl-kill", None, 40.0);
+    check_fallback(&summary);
+    let run = summary.run.as_ref().expect("the plant's outcome");
+    assert_eq!(run["outcome"], "stalled", "{run}");
+    assert!(run["min_margin_m"].as_f64().unwrap() > 0.0, "{run}");
+    assert!(run["max_abs_beta_rad"].as_f64().unwrap() < 0.2, "{run}");
+    // The plant applied the fallback's commands until the car stopped.
+    let fallback_steps = run["mode_steps"][2].as_u64().unwrap();
+    assert!(fallback_steps > 2000, "{run}");
+    assert_eq!(run["stale_command_steps"], 0, "{run}");
+}
+
+#[test]
+fn a_restarted_controller_resumes_its_plans_and_the_car_races_again() {
+    let summary = run("ctrl-restart", Some(1.0), 60.0);
+    let fallback = check_fallback(&summary);
+    let kill = summary.controller_kill.unwrap();
+    let restarted = kill.restarted_ns.expect("restarted");
+    let (_, tracking) = actuator_times(&summary);
+    let tracking = tracking.expect("the actuator tracked again");
+    assert!(tracking > restarted && tracking > fallback, "{kill:?}");
+    eprintln!(
+        "tracking again {:.1} ms after the restart ({:.1} ms after the fallback began)",
+        (tracking - restarted) as f64 * 1e-6,
+        (tracking - fallback) as f64 * 1e-6
+    );
+    // The new controller starts, primes and plans within a few seconds.
+    assert!(
+        (tracking - restarted) as f64 * 1e-9 < 10.0,
+        "plans resumed {:.2} s after the restart",
+        (tracking - restarted) as f64 * 1e-9
+    );
+    let run = summary.run.as_ref().expect("the plant's outcome");
+    assert!(summary.completed, "{run}");
+    assert!(run["min_margin_m"].as_f64().unwrap() > 0.0, "{run}");
+    assert!(run["max_abs_beta_rad"].as_f64().unwrap() < 0.2, "{run}");
+}
