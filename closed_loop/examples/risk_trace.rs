@@ -3,8 +3,9 @@
 //! worst particle's bound excess and sideslip, and the plan's speed against the reference.
 //! It is how the findings in docs/mpc.md were traced.
 //!
-//! `cargo run --release -p closed_loop --example risk_trace -- [SCENARIO] [RATE_HZ] [N] [ITERS] [ALPHA]`
-//! (defaults: wet, 20 Hz, N = 32, one SQP iteration per tick, α = 0.1).
+//! `cargo run --release -p closed_loop --example risk_trace -- [SCENARIO] [RATE_HZ] [N] [ITERS] [ALPHA] [SAMPLES]`
+//! (defaults: wet, 20 Hz, N = 32, one SQP iteration per tick, α = 0.1, all ten MPC samples;
+//! `SAMPLES` picks some of Table I's θ^1…θ^10 by index, e.g. `4,5,6,7,8,9,10`).
 
 use closed_loop::{ControllerKind, ControllerSpec, RunSpec, World, run};
 use controller::lqr;
@@ -29,6 +30,7 @@ impl Traced {
         let (it, plan, dims) = (rti.iterate(), rti.plan(), *rti.ocp().dims());
         let (n, ds) = (dims.horizon, rti.ocp().settings().ds_m);
         let (mut worst, mut who, mut beta) = (f64::NEG_INFINITY, 0, 0.0_f64);
+        let (mut bwho, mut bk, mut bw) = (0, 0, 0.0);
         for i in 1..=dims.particles {
             for k in 1..=n {
                 let rf = self.reference.at(it.s0 + k as f64 * ds);
@@ -38,14 +40,19 @@ impl Traced {
                 if g > worst {
                     (worst, who) = (g, i);
                 }
-                beta = beta.max(x[ix::BETA].abs());
+                if x[ix::BETA].abs() > beta {
+                    (beta, bwho, bk, bw) = (x[ix::BETA].abs(), i, k, x[ix::OMEGA_R]);
+                }
             }
         }
         let v = |k: usize| it.x[dims.node(0, k)][ix::V];
+        let nb = (1..=n)
+            .map(|k| it.x[dims.node(0, k)][ix::BETA])
+            .fold(0.0_f64, |a, b| if b.abs() > a.abs() { b } else { a });
         let v_ref = |k: usize| self.reference.at(it.s0 + k as f64 * ds).x[ix::V];
         println!(
             "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} {:?} α {:.3} lost {} ξ {:+.2} σ {:.2} \
-             worst {:+.2} (particle {who}) |β| {:.2} | v_N {:.1} (ref {:.1}) u_0 ({:.3}, {:.0}, {:.0})",
+             worst {:+.2} (particle {who}) |β| {:.2} (p{bwho} k{bk} ω {bw:.0}) | β̄max {nb:+.3} β̄1 {:+.3} | v_N {:.1} (ref {:.1}) u_0 ({:.3}, {:.0}, {:.0})",
             state[ix::T],
             state[ix::V],
             state[ix::BETA],
@@ -58,6 +65,7 @@ impl Traced {
             it.sigma,
             worst,
             beta,
+            it.x[dims.node(0, 1)][ix::BETA],
             v(n),
             v_ref(n),
             plan.u[0][0],
@@ -110,7 +118,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         file.path("builtin")?,
     );
     let scenario = Scenario::resolve(&scenario, world.track.lap_length())?;
-    let thetas = spec.thetas(&tires)?;
+    let mut thetas = spec.thetas(&tires)?;
+    if let Some(pick) = args.get(5) {
+        // A subset of Table I's MPC samples, by index θ^1…θ^10.
+        let mut subset = vec![thetas[0]];
+        for v in pick.split(',') {
+            let i: usize = v.parse()?;
+            subset.push(
+                *thetas
+                    .get(i)
+                    .filter(|_| i > 0)
+                    .ok_or("sample index out of range")?,
+            );
+        }
+        thetas = subset;
+    }
     let ocp = Ocp::new(
         vehicle.chassis,
         vehicle.limits,
