@@ -51,7 +51,7 @@ impl Traced {
             .fold(0.0_f64, |a, b| if b.abs() > a.abs() { b } else { a });
         let v_ref = |k: usize| self.reference.at(it.s0 + k as f64 * ds).x[ix::V];
         println!(
-            "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} {:?} α {:.3} lost {} ξ {:+.2} σ {:.2} \
+            "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} {:?} α {:.3} def {:.2e} lost {} ξ {:+.2} σ {:.2} \
              worst {:+.2} (particle {who}) |β| {:.2} (p{bwho} k{bk} ω {bw:.0}) | β̄max {nb:+.3} β̄1 {:+.3} | v_N {:.1} (ref {:.1}) u_0 ({:.3}, {:.0}, {:.0})",
             state[ix::T],
             state[ix::V],
@@ -60,6 +60,7 @@ impl Traced {
             plan.status,
             plan.qp_status,
             plan.alpha,
+            plan.max_defect,
             plan.particles_lost,
             it.xi,
             it.sigma,
