@@ -3,15 +3,18 @@
 //! worst particle's bound excess and sideslip, and the plan's speed against the reference.
 //! It is how the findings in docs/mpc.md were traced.
 //!
-//! `cargo run --release -p closed_loop --example risk_trace -- [SCENARIO] [RATE_HZ] [N] [ITERS] [ALPHA] [SAMPLES]`
+//! `cargo run --release -p closed_loop --example risk_trace -- [SCENARIO] [RATE_HZ] [N] [ITERS] [ALPHA] [SAMPLES] [BACKEND]`
 //! (defaults: wet, 20 Hz, N = 32, one SQP iteration per tick, α = 0.1, all ten MPC samples;
-//! `SAMPLES` picks some of Table I's θ^1…θ^10 by index, e.g. `4,5,6,7,8,9,10`).
+//! `SAMPLES` picks some of Table I's θ^1…θ^10 by index, e.g. `4,5,6,7,8,9,10`; `BACKEND`
+//! `clarabel` solves the QPs with the reference backend instead of the condensed IPM).
 
 use closed_loop::{ControllerKind, ControllerSpec, RunSpec, World, run};
 use controller::lqr;
 use controller::ocp::{Ocp, Scaling};
 use controller::planner::Planner;
-use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::qp::QpBackend;
+use controller::qp::clarabel::ClarabelBackend;
+use controller::qp::condensed_ipm::CondensedIpm;
 use controller::reference::{Reference, ReferenceFile};
 use controller::risk::RiskAverse;
 use controller::rti::{Plan, Rti};
@@ -19,12 +22,12 @@ use model::vehicle::ix;
 use model::{NX, Scenario, TireSets, VehicleConfig};
 
 /// The risk-averse planner, printing each tick.
-struct Traced {
-    inner: RiskAverse<CondensedIpm>,
+struct Traced<B: QpBackend> {
+    inner: RiskAverse<B>,
     reference: Reference,
 }
 
-impl Traced {
+impl<B: QpBackend> Traced<B> {
     fn print(&self, state: &[f64; NX]) {
         let rti = self.inner.rti();
         let (it, plan, dims) = (rti.iterate(), rti.plan(), *rti.ocp().dims());
@@ -76,7 +79,7 @@ impl Traced {
     }
 }
 
-impl Planner for Traced {
+impl<B: QpBackend> Planner for Traced<B> {
     fn tick(&mut self, state: &[f64; NX]) -> &Plan {
         self.inner.tick(state);
         self.print(state);
@@ -141,21 +144,38 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         spec.mpc.ocp(),
         Scaling::default(),
     )?;
-    let mut rti: Rti<CondensedIpm> = Rti::new(
-        ocp,
-        reference.clone(),
-        &CondensedIpmSettings::default(),
-        spec.sqp,
-    )?;
-    rti.set_iterations_per_tick(iterations);
     let schedules = lqr::gain_schedules(&vehicle.chassis, &reference, &thetas[1..], &spec.lqr)?;
+    if args.get(6).map(String::as_str) == Some("clarabel") {
+        drive::<ClarabelBackend>(
+            ocp, reference, &world, scenario, rate, iterations, spec, schedules,
+        )
+    } else {
+        drive::<CondensedIpm>(
+            ocp, reference, &world, scenario, rate, iterations, spec, schedules,
+        )
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive<B: QpBackend>(
+    ocp: Ocp,
+    reference: Reference,
+    world: &World,
+    scenario: Scenario,
+    rate: f64,
+    iterations: usize,
+    spec: ControllerSpec,
+    schedules: Vec<lqr::GainSchedule>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut rti: Rti<B> = Rti::new(ocp, reference.clone(), &B::Settings::default(), spec.sqp)?;
+    rti.set_iterations_per_tick(iterations);
     let mut planner = Traced {
         inner: RiskAverse::new(rti, schedules)?,
         reference,
     };
     let mut run_spec = RunSpec::new(scenario, 1, rate);
     run_spec.trace_every_ms = 0;
-    let result = run(&world, &run_spec, &mut planner)?;
+    let result = run(world, &run_spec, &mut planner)?;
     eprintln!(
         "outcome {:?}, laps {:?}",
         result.outcome, result.lap_times_s
