@@ -16,8 +16,10 @@ use std::sync::Arc;
 
 use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
-use rt_process::ipc::{self, IpcFailure, IpcNode, Listener, Pub, Sub};
+use rt_process::ipc::{self, IpcFailure, IpcNode, Listener, Pub, Sub, port};
 use serde::Serialize;
+
+pub use rt_process::ipc::SetupError;
 use shared_types::rt::now_ns;
 use shared_types::{
     Header, HealthState, N_NODES_MAX, Plan, ServiceKind, ServiceNames, Source, StateValidity,
@@ -74,35 +76,6 @@ pub struct ControllerLoopStats {
     pub published: u64,
     /// "Notifier dead" events: the estimator's node died and was cleaned up.
     pub dead_publisher_events: u64,
-}
-
-/// Why the process cannot set up.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    /// A service or port.
-    #[error("iceoryx2 {what}: {message}")]
-    Port {
-        /// What was being opened.
-        what: &'static str,
-        /// iceoryx2's error.
-        message: String,
-    },
-    /// An event service.
-    #[error(transparent)]
-    Event(#[from] ipc::IpcError),
-    /// A bad setting.
-    #[error("{0}")]
-    Setting(&'static str),
-    /// The health publisher.
-    #[error("{0}")]
-    Health(String),
-}
-
-fn port<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> SetupError {
-    move |e| SetupError::Port {
-        what,
-        message: format!("{e:?}"),
-    }
 }
 
 /// Timing of the controller loop.

@@ -11,8 +11,10 @@ use std::sync::Arc;
 
 use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
-use rt_process::ipc::{self, IpcFailure, IpcNode, Listener, Notifier, Pub, Sub};
+use rt_process::ipc::{self, IpcFailure, IpcNode, Listener, Notifier, Pub, Sub, port};
 use serde::Serialize;
+
+pub use rt_process::ipc::SetupError;
 use shared_types::rt::now_ns;
 use shared_types::{
     HealthState, InsSample, ServiceKind, ServiceNames, Source, StateValidity, VehicleState,
@@ -46,32 +48,6 @@ pub struct EstimatorLoopStats {
     pub timeouts: u64,
     /// "Notifier dead" events: the INS publisher's node died and was cleaned up.
     pub dead_publisher_events: u64,
-}
-
-/// Why the process cannot set up its ports.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    /// A publish–subscribe service or port.
-    #[error("iceoryx2 {what}: {message}")]
-    Port {
-        /// What was being opened.
-        what: &'static str,
-        /// iceoryx2's error.
-        message: String,
-    },
-    /// An event service.
-    #[error(transparent)]
-    Event(#[from] ipc::IpcError),
-    /// The health publisher.
-    #[error("{0}")]
-    Health(String),
-}
-
-fn port<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> SetupError {
-    move |e| SetupError::Port {
-        what,
-        message: format!("{e:?}"),
-    }
 }
 
 /// The ports, the estimator and the measurements of the `estimator_bridge` process.

@@ -17,8 +17,10 @@ use std::sync::Arc;
 
 use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
-use rt_process::ipc::{self, IpcFailure, IpcNode, Notifier, Pub, Sub};
+use rt_process::ipc::{self, IpcFailure, IpcNode, Notifier, Pub, Sub, port};
 use serde::Serialize;
+
+pub use rt_process::ipc::SetupError;
 use shared_types::rt::{now_ns, sleep_until_ns};
 use shared_types::{
     ActuatorCommand, CommandMode, HealthState, InsSample, ServiceKind, ServiceNames, Source,
@@ -106,35 +108,6 @@ pub struct RunOutcome {
     pub stale_command_steps: u64,
     /// INS samples published.
     pub ins_published: u64,
-}
-
-/// Why the process cannot set up.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    /// A service or port.
-    #[error("iceoryx2 {what}: {message}")]
-    Port {
-        /// What was being opened.
-        what: &'static str,
-        /// iceoryx2's error.
-        message: String,
-    },
-    /// An event service.
-    #[error(transparent)]
-    Event(#[from] ipc::IpcError),
-    /// A bad run setting.
-    #[error("{0}")]
-    Setting(&'static str),
-    /// The health publisher.
-    #[error("{0}")]
-    Health(String),
-}
-
-fn port<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> SetupError {
-    move |e| SetupError::Port {
-        what,
-        message: format!("{e:?}"),
-    }
 }
 
 /// The ports, the plant, the INS and the measurements of the plant simulator process.

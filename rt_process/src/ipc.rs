@@ -44,6 +44,36 @@ pub enum IpcError {
     },
 }
 
+/// Why a process could not set up its ports (the same for every process of the stack).
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// A publish–subscribe service or port.
+    #[error("iceoryx2 {what}: {message}")]
+    Port {
+        /// What was being opened.
+        what: &'static str,
+        /// iceoryx2's error.
+        message: String,
+    },
+    /// An event service.
+    #[error(transparent)]
+    Event(#[from] IpcError),
+    /// A bad setting.
+    #[error("{0}")]
+    Setting(&'static str),
+    /// The health publisher.
+    #[error("{0}")]
+    Health(String),
+}
+
+/// `map_err` adapter: iceoryx2's error while opening `what`, as a [`SetupError::Port`].
+pub fn port<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> SetupError {
+    move |e| SetupError::Port {
+        what,
+        message: format!("{e:?}"),
+    }
+}
+
 /// The iceoryx2 configuration of a stack: defaults, with the resource files under `prefix`
 /// (not read from `config/iceoryx2.toml`, so the working directory does not matter).
 ///
