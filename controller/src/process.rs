@@ -18,8 +18,6 @@ use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
 use rt_process::ipc::{self, IpcFailure, IpcNode, Listener, Pub, Sub, port};
 use serde::Serialize;
-
-pub use rt_process::ipc::SetupError;
 use shared_types::rt::now_ns;
 use shared_types::{
     Header, HealthState, N_NODES_MAX, Plan, ServiceKind, ServiceNames, Source, StateValidity,
@@ -28,6 +26,8 @@ use shared_types::{
 
 use crate::planner::Planner;
 use crate::wire;
+
+pub use rt_process::ipc::SetupError;
 
 /// The metrics of this process (span names and values).
 pub const METRICS: &[Metric] = &[

@@ -13,14 +13,14 @@ use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
 use rt_process::ipc::{self, IpcFailure, IpcNode, Listener, Notifier, Pub, Sub, port};
 use serde::Serialize;
-
-pub use rt_process::ipc::SetupError;
 use shared_types::rt::now_ns;
 use shared_types::{
     HealthState, InsSample, ServiceKind, ServiceNames, Source, StateValidity, VehicleState,
 };
 
 use crate::Estimator;
+
+pub use rt_process::ipc::SetupError;
 
 /// The metrics of this process (span names and values).
 pub const METRICS: &[Metric] = &[

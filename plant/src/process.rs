@@ -19,14 +19,14 @@ use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
 use rt_process::ipc::{self, IpcFailure, IpcNode, Notifier, Pub, Sub, port};
 use serde::Serialize;
-
-pub use rt_process::ipc::SetupError;
 use shared_types::rt::{now_ns, sleep_until_ns};
 use shared_types::{
     ActuatorCommand, CommandMode, HealthState, InsSample, ServiceKind, ServiceNames, Source,
 };
 
 use crate::{Command, Ins, Plant, Status};
+
+pub use rt_process::ipc::SetupError;
 
 /// The metrics of this process (span names and values).
 pub const METRICS: &[Metric] = &[
