@@ -12,13 +12,16 @@
 //! - [`health`]: the `Health` report each process publishes at 10 Hz;
 //! - [`driver`]: the main loop around a process's iteration (signals, a silent peer, the
 //!   steady-state samples, the last health report);
-//! - [`startup`]: the flags and start-up sequence every process binary shares.
+//! - [`startup`]: the flags and start-up sequence every process binary shares;
+//! - [`finish`]: the loop driven with steady-state allocation accounting, and the latency
+//!   report written at the end.
 //!
 //! The loops themselves live in their crates (`plant::process`, `estimator_bridge::process`,
 //! `controller::process`, `actuator_bridge::process`).
 
 pub mod config;
 pub mod driver;
+pub mod finish;
 pub mod health;
 pub mod ipc;
 pub mod realtime;

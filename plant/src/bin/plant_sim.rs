@@ -12,7 +12,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use clap::Parser;
-use latency::{Histograms, Report};
+use latency::Histograms;
 use model::scenario::Scenario;
 use model::track::Track;
 use model::{TireSets, VehicleConfig};
@@ -274,10 +274,6 @@ fn run(args: Args) -> Result<bool, String> {
             common.services.ins.as_str()
         );
     }
-    signal::request();
-    if let Some(m) = monitor {
-        let _ = m.join();
-    }
     let outcome = process.outcome().clone();
     let extra = serde_json::json!({
         "scenario": scenario_name,
@@ -293,11 +289,8 @@ fn run(args: Args) -> Result<bool, String> {
         },
         "failure": failure.map(|e| e.to_string()),
     });
-    let report = Report::new(NAME, &hist, extra);
-    let path = report
-        .write(&common.process.report_dir)
-        .map_err(|e| e.to_string())?;
-    eprint!("{}", report.table());
+    let path =
+        rt_process::finish::write_report(NAME, &hist, &common.process.report_dir, monitor, extra)?;
     eprintln!(
         "{NAME}: {:?} after {:.2} s, laps {:?}; report written to {}",
         outcome.outcome,
