@@ -3,14 +3,18 @@
 //! worst particle's bound excess and sideslip, and the plan's speed against the reference.
 //! It is how the findings in docs/mpc.md were traced.
 //!
-//! `cargo run --release -p closed_loop --example risk_trace -- [SCENARIO] [RATE_HZ] [N] [ITERS] [ALPHA]`
-//! (defaults: wet, 20 Hz, N = 32, one SQP iteration per tick, α = 0.1).
+//! `cargo run --release -p closed_loop --example risk_trace -- [SCENARIO] [RATE_HZ] [N] [ITERS] [ALPHA] [SAMPLES] [BACKEND]`
+//! (defaults: wet, 20 Hz, N = 32, one SQP iteration per tick, α = 0.1, all ten MPC samples;
+//! `SAMPLES` picks some of Table I's θ^1…θ^10 by index, e.g. `4,5,6,7,8,9,10`; `BACKEND`
+//! `clarabel` solves the QPs with the reference backend instead of the condensed IPM).
 
 use closed_loop::{ControllerKind, ControllerSpec, RunSpec, World, run};
 use controller::lqr;
 use controller::ocp::{Ocp, Scaling};
 use controller::planner::Planner;
-use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+use controller::qp::QpBackend;
+use controller::qp::clarabel::ClarabelBackend;
+use controller::qp::condensed_ipm::CondensedIpm;
 use controller::reference::{Reference, ReferenceFile};
 use controller::risk::RiskAverse;
 use controller::rti::{Plan, Rti};
@@ -18,17 +22,18 @@ use model::vehicle::ix;
 use model::{NX, Scenario, TireSets, VehicleConfig};
 
 /// The risk-averse planner, printing each tick.
-struct Traced {
-    inner: RiskAverse<CondensedIpm>,
+struct Traced<B: QpBackend> {
+    inner: RiskAverse<B>,
     reference: Reference,
 }
 
-impl Traced {
+impl<B: QpBackend> Traced<B> {
     fn print(&self, state: &[f64; NX]) {
         let rti = self.inner.rti();
         let (it, plan, dims) = (rti.iterate(), rti.plan(), *rti.ocp().dims());
         let (n, ds) = (dims.horizon, rti.ocp().settings().ds_m);
         let (mut worst, mut who, mut beta) = (f64::NEG_INFINITY, 0, 0.0_f64);
+        let (mut bwho, mut bk, mut bw) = (0, 0, 0.0);
         for i in 1..=dims.particles {
             for k in 1..=n {
                 let rf = self.reference.at(it.s0 + k as f64 * ds);
@@ -38,14 +43,19 @@ impl Traced {
                 if g > worst {
                     (worst, who) = (g, i);
                 }
-                beta = beta.max(x[ix::BETA].abs());
+                if x[ix::BETA].abs() > beta {
+                    (beta, bwho, bk, bw) = (x[ix::BETA].abs(), i, k, x[ix::OMEGA_R]);
+                }
             }
         }
         let v = |k: usize| it.x[dims.node(0, k)][ix::V];
+        let nb = (1..=n)
+            .map(|k| it.x[dims.node(0, k)][ix::BETA])
+            .fold(0.0_f64, |a, b| if b.abs() > a.abs() { b } else { a });
         let v_ref = |k: usize| self.reference.at(it.s0 + k as f64 * ds).x[ix::V];
         println!(
-            "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} {:?} α {:.3} lost {} ξ {:+.2} σ {:.2} \
-             worst {:+.2} (particle {who}) |β| {:.2} | v_N {:.1} (ref {:.1}) u_0 ({:.3}, {:.0}, {:.0})",
+            "s {:7.1} v {:5.2} β {:+.3} e {:+.2} | {:?} {:?} α {:.3} def {:.2e} lost {} ξ {:+.2} σ {:.2} \
+             worst {:+.2} (particle {who}) |β| {:.2} (p{bwho} k{bk} ω {bw:.0}) | β̄max {nb:+.3} β̄1 {:+.3} | v_N {:.1} (ref {:.1}) u_0 ({:.3}, {:.0}, {:.0})",
             state[ix::T],
             state[ix::V],
             state[ix::BETA],
@@ -53,11 +63,13 @@ impl Traced {
             plan.status,
             plan.qp_status,
             plan.alpha,
+            plan.max_defect,
             plan.particles_lost,
             it.xi,
             it.sigma,
             worst,
             beta,
+            it.x[dims.node(0, 1)][ix::BETA],
             v(n),
             v_ref(n),
             plan.u[0][0],
@@ -67,7 +79,7 @@ impl Traced {
     }
 }
 
-impl Planner for Traced {
+impl<B: QpBackend> Planner for Traced<B> {
     fn tick(&mut self, state: &[f64; NX]) -> &Plan {
         self.inner.tick(state);
         self.print(state);
@@ -110,7 +122,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         file.path("builtin")?,
     );
     let scenario = Scenario::resolve(&scenario, world.track.lap_length())?;
-    let thetas = spec.thetas(&tires)?;
+    let mut thetas = spec.thetas(&tires)?;
+    if let Some(pick) = args.get(5) {
+        // A subset of Table I's MPC samples, by index θ^1…θ^10.
+        let mut subset = vec![thetas[0]];
+        for v in pick.split(',') {
+            let i: usize = v.parse()?;
+            subset.push(
+                *thetas
+                    .get(i)
+                    .filter(|_| i > 0)
+                    .ok_or("sample index out of range")?,
+            );
+        }
+        thetas = subset;
+    }
     let ocp = Ocp::new(
         vehicle.chassis,
         vehicle.limits,
@@ -118,21 +144,38 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         spec.mpc.ocp(),
         Scaling::default(),
     )?;
-    let mut rti: Rti<CondensedIpm> = Rti::new(
-        ocp,
-        reference.clone(),
-        &CondensedIpmSettings::default(),
-        spec.sqp,
-    )?;
-    rti.set_iterations_per_tick(iterations);
     let schedules = lqr::gain_schedules(&vehicle.chassis, &reference, &thetas[1..], &spec.lqr)?;
+    if args.get(6).map(String::as_str) == Some("clarabel") {
+        drive::<ClarabelBackend>(
+            ocp, reference, &world, scenario, rate, iterations, spec, schedules,
+        )
+    } else {
+        drive::<CondensedIpm>(
+            ocp, reference, &world, scenario, rate, iterations, spec, schedules,
+        )
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive<B: QpBackend>(
+    ocp: Ocp,
+    reference: Reference,
+    world: &World,
+    scenario: Scenario,
+    rate: f64,
+    iterations: usize,
+    spec: ControllerSpec,
+    schedules: Vec<lqr::GainSchedule>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut rti: Rti<B> = Rti::new(ocp, reference.clone(), &B::Settings::default(), spec.sqp)?;
+    rti.set_iterations_per_tick(iterations);
     let mut planner = Traced {
         inner: RiskAverse::new(rti, schedules)?,
         reference,
     };
     let mut run_spec = RunSpec::new(scenario, 1, rate);
     run_spec.trace_every_ms = 0;
-    let result = run(&world, &run_spec, &mut planner)?;
+    let result = run(world, &run_spec, &mut planner)?;
     eprintln!(
         "outcome {:?}, laps {:?}",
         result.outcome, result.lap_times_s
