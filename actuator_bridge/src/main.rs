@@ -16,11 +16,11 @@ use actuator_bridge::process::{ActuatorProcess, METRICS};
 use actuator_bridge::{Actuator, ActuatorSettings, BUILTIN_MARGIN_M, StopPath};
 use clap::Parser;
 use controller::reference::ReferenceFile;
-use latency::{Histograms, Report};
+use latency::Histograms;
 use model::{TireSets, VehicleConfig};
-use rt_process::driver::{DriveSettings, drive};
+use rt_process::driver::DriveSettings;
 use rt_process::startup::{Common, CommonArgs};
-use rt_process::{ProcessSettings, load_config, signal};
+use rt_process::{ProcessSettings, load_config};
 use serde::Deserialize;
 use shared_types::ServiceNames;
 
@@ -235,24 +235,9 @@ fn run(args: Args) -> Result<(), String> {
         peer_timeout_s: common.process.peer_timeout_s,
         silent_peer: &silent_peer,
     };
-    let mut steady = pool_alloc::SteadyState::default();
-    let failure = drive(&mut process, &settings, |warm, messages| {
-        if steady.observe(warm, alloc_counter::so_far(), messages, GLOBAL.0.stats()) {
-            // The warm-up's lateness (page faults, first connections) is not the loop's.
-            hist.reset();
-        }
-    });
-    let totals = steady.totals();
-    let (allocs, iterations, pooled, system) = (
-        totals.allocations,
-        totals.messages,
-        totals.pooled,
-        totals.system,
-    );
-    signal::request();
-    if let Some(m) = monitor {
-        let _ = m.join();
-    }
+    // The warm-up's lateness (page faults, first connections) is not the loop's.
+    let end =
+        rt_process::finish::drive_counted(&mut process, &settings, &GLOBAL.0, || hist.reset());
     let a = process.actuator().stats();
     let extra = serde_json::json!({
         "stats": process.stats(),
@@ -263,22 +248,11 @@ fn run(args: Args) -> Result<(), String> {
             "first_fallback_ns": a.first_fallback_ns,
             "first_tracking_after_fallback_ns": a.first_tracking_after_fallback_ns,
         },
-        "steady_state": {
-            "loop_allocations": allocs,
-            "messages": iterations,
-            "pool_allocations": pooled,
-            "system_allocations": system,
-        },
-        "failure": failure.map(|e| e.to_string()),
+        "steady_state": end.steady_json(),
+        "failure": end.failure.as_ref().map(ToString::to_string),
     });
-    let report = Report::new(NAME, &hist, extra);
-    let path = report
-        .write(&common.process.report_dir)
-        .map_err(|e| e.to_string())?;
-    eprint!("{}", report.table());
+    let path =
+        rt_process::finish::write_report(NAME, &hist, &common.process.report_dir, monitor, extra)?;
     eprintln!("{NAME}: report written to {}", path.display());
-    match failure {
-        Some(e) => Err(e.to_string()),
-        None => Ok(()),
-    }
+    end.into_result()
 }

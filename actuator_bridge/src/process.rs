@@ -14,7 +14,7 @@ use std::sync::Arc;
 
 use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
-use rt_process::ipc::{self, IpcFailure, IpcNode, Pub, Sub};
+use rt_process::ipc::{self, IpcFailure, IpcNode, Pub, Sub, port};
 use serde::Serialize;
 use shared_types::rt::{now_ns, sleep_until_ns};
 use shared_types::{
@@ -22,6 +22,8 @@ use shared_types::{
 };
 
 use crate::Actuator;
+
+pub use rt_process::ipc::SetupError;
 
 /// The metrics of this process (span names and values).
 pub const METRICS: &[Metric] = &[
@@ -62,29 +64,6 @@ pub struct ActuatorLoopStats {
     pub states: u64,
     /// Iterations per [`CommandMode`] (by discriminant).
     pub mode_iterations: [u64; 4],
-}
-
-/// Why the process cannot set up.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    /// A service or port.
-    #[error("iceoryx2 {what}: {message}")]
-    Port {
-        /// What was being opened.
-        what: &'static str,
-        /// iceoryx2's error.
-        message: String,
-    },
-    /// The health publisher.
-    #[error("{0}")]
-    Health(String),
-}
-
-fn port<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> SetupError {
-    move |e| SetupError::Port {
-        what,
-        message: format!("{e:?}"),
-    }
 }
 
 /// The ports, the actuator and the measurements of the `actuator_bridge` process.

@@ -155,7 +155,7 @@ fn run(args: Args) -> Result<(), String> {
         peer_timeout_s: common.process.peer_timeout_s,
         silent_peer: &silent_peer,
     };
-    let end = rt_process::finish::drive_counted(&mut process, &settings, &GLOBAL.0);
+    let end = rt_process::finish::drive_counted(&mut process, &settings, &GLOBAL.0, || {});
     let extra = serde_json::json!({
         "stats": process.stats(),
         "estimator": {

@@ -45,15 +45,19 @@ impl LoopEnd {
 }
 
 /// [`drive`] `process`, counting the loop thread's allocations (the binary's counting
-/// allocator, [`alloc_counter::so_far`]) and what `pool` served, from warm-up on.
+/// allocator, [`alloc_counter::so_far`]) and what `pool` served, from warm-up on;
+/// `on_warm_up` runs once, when the loop first counts as warmed up.
 pub fn drive_counted<P: ProcessLoop>(
     process: &mut P,
     settings: &DriveSettings<'_>,
     pool: &Pool,
+    mut on_warm_up: impl FnMut(),
 ) -> LoopEnd {
     let mut steady = SteadyState::default();
     let failure = drive(process, settings, |warm, messages| {
-        steady.observe(warm, alloc_counter::so_far(), messages, pool.stats());
+        if steady.observe(warm, alloc_counter::so_far(), messages, pool.stats()) {
+            on_warm_up();
+        }
     });
     LoopEnd {
         steady: steady.totals(),
