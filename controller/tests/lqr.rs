@@ -260,6 +260,29 @@ fn lap_closed_loop_contracts() {
 }
 
 #[test]
+fn every_horizon_of_the_lap_contracts_under_the_particles_feedback() {
+    // Issue 4: the gains stabilize each particle's linearized closed loop along the horizon.
+    // The product of the RA-OCP's implicit closed loops over every window of N = 32 intervals
+    // (one MPC horizon, wherever on the lap it starts) has spectral radius below 1, for θ̄
+    // and every Table I sample, though single nodes in the turns may expand (docs/lqr.md).
+    const HORIZON: usize = 32;
+    for sol in solve_all(&LqrSettings::default()) {
+        let n = sol.n();
+        let worst = max((0..n).map(|k0| {
+            let window =
+                (k0..k0 + HORIZON).fold(MatL::identity(), |acc, k| sol.implicit(k % n) * acc);
+            spectral_radius(&window)
+        }));
+        println!("{}: worst horizon ρ {worst:.3}", sol.name);
+        assert!(
+            worst < 1.0,
+            "{}: a horizon's closed loop has ρ = {worst:.3}",
+            sol.name
+        );
+    }
+}
+
+#[test]
 fn a_deviation_shrinks_over_one_lap() {
     // Simulate the implicit closed loop δx_{k+1} = M_k δx_k around one lap from a deviation of
     // one tolerated unit in every state (alternating signs), started at several nodes; the
