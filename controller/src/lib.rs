@@ -16,3 +16,4 @@ pub mod settings;
 pub mod spec;
 pub mod sqp;
 pub mod wire;
+pub mod worker;

@@ -16,8 +16,11 @@ use model::{ActuatorLimits, NU, NX, TireParams, Vehicle};
 use nalgebra::SMatrix;
 use num_dual::DualSVec64;
 
-use crate::qp::{InitialNode, MatXX, MpcQp, NodeRow, QpDims, QpSolution, SetupError, VecU, VecX};
+use crate::qp::{
+    DynBlock, InitialNode, MatXU, MatXX, MpcQp, NodeRow, QpDims, QpSolution, SetupError, VecU, VecX,
+};
 use crate::reference::{RefPoint, Reference};
+use crate::worker::Worker;
 
 /// Feedback gain `K` (`NU × NX`, physical units).
 pub type Gain = SMatrix<f64, NU, NX>;
@@ -166,12 +169,47 @@ pub struct Ocp {
     adhesion: Vec<[(f64, [f64; NX + NU]); 2]>,
     /// Saturation slopes of the chains' controls at the nodes, `[dims.node(i, k)]`.
     slopes: Vec<[f64; NU]>,
+    /// Nodes whose linearization and slopes the particle simulation of
+    /// [`Ocp::shoot_and_linearize`] left in `nodes` and `slopes`, `[dims.node(i, k)]`.
+    fresh: Vec<bool>,
     /// Nominal states and controls the adhesion rows were linearized at, `[k]`.
     base_x: Vec<[f64; NX]>,
     base_u: Vec<[f64; NU]>,
 }
 
 type Dz = DualSVec64<{ NX + NU }>;
+
+/// What a particle's re-simulation reads: the nominal chain and controls it follows, and
+/// the reference (for the curvature at the nodes of an iterate starting at `s0`).
+struct ParticleSim<'a> {
+    nominal: &'a [[f64; NX]],
+    u: &'a [[f64; NU]],
+    reference: &'a Reference,
+    s0: f64,
+    ds: f64,
+}
+
+impl ParticleSim<'_> {
+    fn kappa(&self, k: usize) -> f64 {
+        self.reference.kappa(self.s0 + k as f64 * self.ds)
+    }
+}
+
+/// Node linearizations, saturation slopes and fresh flags of a range of chains.
+type CacheSlices<'a> = (
+    &'a mut [NodeLinearization],
+    &'a mut [[f64; NU]],
+    &'a mut [bool],
+);
+
+/// Where a particle's re-simulation leaves its nodes' linearizations for
+/// [`Ocp::linearize`]: `fresh[k]` says node `k` holds the linearization at the chain's final
+/// state.
+struct NodeCache<'a> {
+    lin: &'a mut [NodeLinearization],
+    slopes: &'a mut [[f64; NU]],
+    fresh: &'a mut [bool],
+}
 
 impl Ocp {
     /// An assembler for the nominal parameters `theta[0]` and `theta.len() − 1` particles.
@@ -233,6 +271,7 @@ impl Ocp {
             refs: vec![zero_ref; n + 1],
             adhesion: vec![[(0.0, [0.0; NX + NU]); 2]; n + 1],
             slopes: vec![[1.0; NU]; dims.chains() * (n + 1)],
+            fresh: vec![false; dims.chains() * (n + 1)],
             base_x: vec![[0.0; NX]; n + 1],
             base_u: vec![[0.0; NU]; n + 1],
             theta,
@@ -331,20 +370,7 @@ impl Ocp {
             return (u, [1.0; NU]);
         }
         let (xi, xn) = (&it.x[self.dims.node(i, k)], &it.x[self.dims.node(0, k)]);
-        let g = self.gain(i, k);
-        let mut out = u;
-        for (r, o) in out.iter_mut().enumerate() {
-            for c in 0..NX {
-                *o -= g[(r, c)] * (xi[c] - xn[c]);
-            }
-        }
-        let (lo, hi) = (self.limits.lower(), self.limits.upper());
-        let mut slope = [1.0; NU];
-        for r in 0..NU {
-            let band = SATURATION_BAND * (hi[r] - lo[r]);
-            (out[r], slope[r]) = soft_clamp(out[r], lo[r], hi[r], band);
-        }
-        (out, slope)
+        self.feedback_control(i, k, xi, xn, &u)
     }
 
     /// Re-simulate every particle from node 0 under its closed-loop law along the iterate's
@@ -361,68 +387,192 @@ impl Ocp {
     /// last good node on.
     /// Returns the number of particles that could not be simulated to the end.
     pub fn simulate_particles(&self, it: &mut Iterate, reference: &Reference) -> usize {
-        let (n, m) = (self.dims.horizon, self.dims.particles);
-        let mut failed = 0;
-        for i in 1..=m {
-            let theta = self.theta[i];
-            let kappa0 = reference.kappa(self.s_node(it.s0, 0));
-            let u0 = self.chain_control(it, i, 0);
-            let mut xp_k = vehicle::path_derivative(
-                &self.veh,
-                &it.x[self.dims.node(i, 0)],
-                &u0,
-                &theta,
-                kappa0,
-            );
-            for k in 0..n {
-                let kappa = reference.kappa(self.s_node(it.s0, k + 1));
-                let x_k = it.x[self.dims.node(i, k)];
-                let idx = self.dims.node(i, k + 1);
-                // Predictor: the particle's own guess or the nominal's increment from the
-                // particle's node k, whichever leaves the smaller residual.
-                let (xn_k, xn_k1) = (it.x[self.dims.node(0, k)], it.x[self.dims.node(0, k + 1)]);
-                let follow: [f64; NX] = std::array::from_fn(|r| x_k[r] + xn_k1[r] - xn_k[r]);
-                let own = it.x[idx];
-                let r_own = self.interval_residual(it, i, k, &x_k, &xp_k, &own, kappa);
-                it.x[idx] = follow;
-                let r_follow = self.interval_residual(it, i, k, &x_k, &xp_k, &follow, kappa);
-                if r_own < r_follow {
-                    it.x[idx] = own;
-                }
-                match self.solve_interval(it, i, k, &x_k, &xp_k, kappa) {
-                    Some(xp) if particle_in_model_range(&it.x[idx]) => xp_k = xp,
-                    _ => {
-                        // Lost: from its last good node on, carry it along with the
-                        // nominal, so that the QP never sees the diverged Newton iterate.
-                        let xn_k = it.x[self.dims.node(0, k)];
-                        for j in k + 1..=n {
-                            let xn_j = it.x[self.dims.node(0, j)];
-                            it.x[self.dims.node(i, j)] =
-                                std::array::from_fn(|r| x_k[r] + xn_j[r] - xn_k[r]);
-                        }
-                        failed += 1;
-                        break;
+        self.simulate_particles_on(it, reference, None)
+    }
+
+    /// [`Ocp::simulate_particles`], half of the particles on `worker` when given (the
+    /// result is the same).
+    pub fn simulate_particles_on(
+        &self,
+        it: &mut Iterate,
+        reference: &Reference,
+        worker: Option<&Worker>,
+    ) -> usize {
+        let n1 = self.dims.horizon + 1;
+        let (nominal, particles) = it.x.split_at_mut(n1);
+        let sim = ParticleSim {
+            nominal,
+            u: &it.u,
+            reference,
+            s0: it.s0,
+            ds: self.settings.ds_m,
+        };
+        self.simulate_split(&sim, particles, None, worker)
+    }
+
+    /// All particles' re-simulation into `particles` (every particle chain, in order), the
+    /// second half on `worker` when given.
+    fn simulate_split(
+        &self,
+        sim: &ParticleSim<'_>,
+        particles: &mut [[f64; NX]],
+        cache: Option<CacheSlices<'_>>,
+        worker: Option<&Worker>,
+    ) -> usize {
+        let (n1, m) = (self.dims.horizon + 1, self.dims.particles);
+        match worker {
+            Some(w) if m >= 2 => {
+                let h = m / 2;
+                let (xa, xb) = particles.split_at_mut(h * n1);
+                let (ca, cb) = match cache {
+                    Some((lin, slopes, fresh)) => {
+                        let (la, lb) = lin.split_at_mut(h * n1);
+                        let (sa, sb) = slopes.split_at_mut(h * n1);
+                        let (fa, fb) = fresh.split_at_mut(h * n1);
+                        (Some((la, sa, fa)), Some((lb, sb, fb)))
                     }
-                }
+                    None => (None, None),
+                };
+                let mut lost_b = 0;
+                let lost_a = w.join(
+                    || lost_b = self.simulate_range(sim, h + 1..m + 1, xb, cb),
+                    || self.simulate_range(sim, 1..h + 1, xa, ca),
+                );
+                lost_a + lost_b
             }
+            _ => self.simulate_range(sim, 1..m + 1, particles, cache),
+        }
+    }
+
+    /// Re-simulate particles `i ∈ range` (see [`Ocp::simulate_particles`]) into their chains
+    /// `chains` (`range.len()` chains of `N + 1` nodes, in order), writing each simulated
+    /// node's linearization and control-saturation slopes into `lin` and `slopes` (same
+    /// layout) when given: they are what [`Ocp::linearize`] computes there, so that it need
+    /// not compute them again. Returns, per particle, whether it was simulated to the end.
+    fn simulate_range(
+        &self,
+        sim: &ParticleSim<'_>,
+        range: std::ops::Range<usize>,
+        chains: &mut [[f64; NX]],
+        mut cache: Option<CacheSlices<'_>>,
+    ) -> usize {
+        let n1 = self.dims.horizon + 1;
+        let mut failed = 0;
+        for (j, i) in range.enumerate() {
+            let chain = &mut chains[j * n1..(j + 1) * n1];
+            let c = cache.as_mut().map(|(lin, slopes, fresh)| NodeCache {
+                lin: &mut lin[j * n1..(j + 1) * n1],
+                slopes: &mut slopes[j * n1..(j + 1) * n1],
+                fresh: &mut fresh[j * n1..(j + 1) * n1],
+            });
+            failed += usize::from(!self.simulate_particle(i, sim, chain, c));
         }
         failed
     }
 
-    /// Largest scaled residual of particle `i`'s interval `k` with `x_{k+1} = x` (the
-    /// feedback law evaluated at `x`; `it.x` at node `k + 1` must already hold `x`).
-    fn interval_residual(
+    /// One particle's re-simulation ([`Ocp::simulate_particles`]) into its chain `x`.
+    /// Returns whether it reached the end of the horizon.
+    fn simulate_particle(
         &self,
-        it: &Iterate,
+        i: usize,
+        sim: &ParticleSim<'_>,
+        x: &mut [[f64; NX]],
+        mut cache: Option<NodeCache<'_>>,
+    ) -> bool {
+        let n = self.dims.horizon;
+        let theta = self.theta[i];
+        if let Some(c) = cache.as_mut() {
+            c.fresh.iter_mut().for_each(|f| *f = false);
+        }
+        let (u0, _) = self.particle_control(i, 0, &x[0], sim);
+        let mut xp_k = vehicle::path_derivative(&self.veh, &x[0], &u0, &theta, sim.kappa(0));
+        for k in 0..n {
+            let kappa = sim.kappa(k + 1);
+            let x_k = x[k];
+            // Predictor: the particle's own guess or the nominal's increment from the
+            // particle's node k, whichever leaves the smaller residual.
+            let (xn_k, xn_k1) = (sim.nominal[k], sim.nominal[k + 1]);
+            let follow: [f64; NX] = std::array::from_fn(|r| x_k[r] + xn_k1[r] - xn_k[r]);
+            let own = x[k + 1];
+            let r_own = self.interval_residual(i, k, sim, &x_k, &xp_k, &own, kappa);
+            let r_follow = self.interval_residual(i, k, sim, &x_k, &xp_k, &follow, kappa);
+            x[k + 1] = if r_own < r_follow { own } else { follow };
+            let node = cache.as_mut().map(|c| {
+                c.fresh[k + 1] = true;
+                (&mut c.lin[k + 1], &mut c.slopes[k + 1])
+            });
+            let solved = self.solve_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, node);
+            match solved {
+                Some(xp) if particle_in_model_range(&x[k + 1]) => xp_k = xp,
+                _ => {
+                    // Lost: from its last good node on, carry it along with the
+                    // nominal, so that the QP never sees the diverged Newton iterate.
+                    for j in k + 1..=n {
+                        let xn_j = sim.nominal[j];
+                        x[j] = std::array::from_fn(|r| x_k[r] + xn_j[r] - xn_k[r]);
+                    }
+                    if let Some(c) = cache.as_mut() {
+                        c.fresh[k + 1..].iter_mut().for_each(|f| *f = false);
+                    }
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Particle `i`'s control at node `k` in state `x` along the nominal of `sim`, and its
+    /// saturation slopes (what [`Ocp::chain_control_and_slope`] computes).
+    fn particle_control(
+        &self,
         i: usize,
         k: usize,
+        x: &[f64; NX],
+        sim: &ParticleSim<'_>,
+    ) -> ([f64; NU], [f64; NU]) {
+        self.feedback_control(i, k, x, &sim.nominal[k], &sim.u[k])
+    }
+
+    /// `sat(u − K^i_k (x − x̄))` and its saturation slopes.
+    fn feedback_control(
+        &self,
+        i: usize,
+        k: usize,
+        xi: &[f64; NX],
+        xn: &[f64; NX],
+        u: &[f64; NU],
+    ) -> ([f64; NU], [f64; NU]) {
+        let g = self.gain(i, k);
+        let mut out = *u;
+        for (r, o) in out.iter_mut().enumerate() {
+            for c in 0..NX {
+                *o -= g[(r, c)] * (xi[c] - xn[c]);
+            }
+        }
+        let (lo, hi) = (self.limits.lower(), self.limits.upper());
+        let mut slope = [1.0; NU];
+        for r in 0..NU {
+            let band = SATURATION_BAND * (hi[r] - lo[r]);
+            (out[r], slope[r]) = soft_clamp(out[r], lo[r], hi[r], band);
+        }
+        (out, slope)
+    }
+
+    /// Largest scaled residual of particle `i`'s interval `k` with `x_{k+1} = x` (the
+    /// feedback law evaluated at `x`).
+    #[allow(clippy::too_many_arguments)]
+    fn interval_residual(
+        &self,
+        i: usize,
+        k: usize,
+        sim: &ParticleSim<'_>,
         x_k: &[f64; NX],
         xp_k: &[f64; NX],
         x: &[f64; NX],
         kappa: f64,
     ) -> f64 {
         let h = 0.5 * self.settings.ds_m;
-        let u = self.chain_control(it, i, k + 1);
+        let (u, _) = self.particle_control(i, k + 1, x, sim);
         let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], kappa);
         let worst = (0..NX).fold(0.0_f64, |a, r| {
             a.max(((x[r] - x_k[r] - h * (xp_k[r] + xp[r])) / self.scale.x[r]).abs())
@@ -434,44 +584,49 @@ impl Ocp {
         }
     }
 
-    /// Solve particle `i`'s trapezoidal interval `k` for `x_{k+1}` (in `it`, from the guess
+    /// Solve particle `i`'s trapezoidal interval `k` for `x_{k+1}` (in `x`, from the guess
     /// it holds) by damped Newton: the wheel-slip dynamics are stiff and the tire saturates,
     /// so a full step can overshoot into a spinning wheel; the step is halved until the
-    /// residual falls. Returns `x'_{k+1}`, or `None` when Newton does not converge.
+    /// residual falls. Returns `x'_{k+1}`, or `None` when Newton does not converge. With
+    /// `node`, the solution's node linearization and saturation slopes are written there.
+    #[allow(clippy::too_many_arguments)]
     fn solve_interval(
         &self,
-        it: &mut Iterate,
         i: usize,
         k: usize,
+        sim: &ParticleSim<'_>,
         x_k: &[f64; NX],
         xp_k: &[f64; NX],
+        x: &mut [f64; NX],
         kappa: f64,
+        node: Option<(&mut NodeLinearization, &mut [f64; NU])>,
     ) -> Option<[f64; NX]> {
         const TOL: f64 = 1e-9;
         let h = 0.5 * self.settings.ds_m;
         let theta = self.theta[i];
-        let idx = self.dims.node(i, k + 1);
         for _ in 0..16 {
-            let (u, slope) = self.chain_control_and_slope(it, i, k + 1);
-            let lin = trapezoid::linearize_node(&self.veh, &it.x[idx], &u, &theta, kappa);
-            let x = it.x[idx];
+            let (u, slope) = self.particle_control(i, k + 1, x, sim);
+            let lin = trapezoid::linearize_node(&self.veh, x, &u, &theta, kappa);
             let f = VecX::from_fn(|r, _| x[r] - x_k[r] - h * (xp_k[r] + lin.xp[r]));
             let worst = (0..NX).fold(0.0_f64, |a, r| a.max((f[r] / self.scale.x[r]).abs()));
             if !worst.is_finite() {
                 return None;
             }
             if worst < TOL {
+                if let Some((out, out_slope)) = node {
+                    (*out, *out_slope) = (lin, slope);
+                }
                 return Some(lin.xp.into());
             }
             // ∂f/∂x_{k+1} with u_{k+1} = sat(ū − K (x − x̄)).
             let d = nalgebra::Matrix3::from_diagonal(&VecU::from(slope));
             let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
             let step = jac.lu().solve(&f)?;
+            let x0 = *x;
             let mut t = 1.0;
             loop {
-                let trial: [f64; NX] = std::array::from_fn(|r| x[r] - t * step[r]);
-                it.x[idx] = trial;
-                let r = self.interval_residual(it, i, k, x_k, xp_k, &trial, kappa);
+                *x = std::array::from_fn(|r| x0[r] - t * step[r]);
+                let r = self.interval_residual(i, k, sim, x_k, xp_k, x, kappa);
                 if r < worst || t < 1.0 / 16.0 {
                     break;
                 }
@@ -479,6 +634,41 @@ impl Ocp {
             }
         }
         None
+    }
+
+    /// What the SQP does at the start of an iteration with particle shooting, in one pass:
+    /// [`Ocp::simulate_particles`], [`Ocp::settle_risk_variables`] and [`Ocp::linearize`].
+    /// The simulation's Newton iterations end with the node linearization at each solution,
+    /// which is what `linearize` needs there, so the particles' nodes are linearized once.
+    /// Returns the number of particles lost (as `simulate_particles`).
+    pub fn shoot_and_linearize(
+        &mut self,
+        it: &mut Iterate,
+        reference: &Reference,
+        qp: &mut MpcQp,
+        worker: Option<&Worker>,
+    ) -> usize {
+        let n1 = self.dims.horizon + 1;
+        // Out of `self` while `self` simulates (no allocation: `take` leaves empty vectors).
+        let mut nodes = std::mem::take(&mut self.nodes);
+        let mut slopes = std::mem::take(&mut self.slopes);
+        let mut fresh = std::mem::take(&mut self.fresh);
+        let (nominal, particles) = it.x.split_at_mut(n1);
+        let sim = ParticleSim {
+            nominal,
+            u: &it.u,
+            reference,
+            s0: it.s0,
+            ds: self.settings.ds_m,
+        };
+        let cache = (&mut nodes[n1..], &mut slopes[n1..], &mut fresh[n1..]);
+        let lost = self.simulate_split(&sim, particles, Some(cache), worker);
+        self.nodes = nodes;
+        self.slopes = slopes;
+        self.fresh = fresh;
+        self.settle_risk_variables(it, reference);
+        self.linearize_on(it, reference, qp, worker);
+        lost
     }
 
     /// Set the risk variables to their best values for the particles as they are: with
@@ -525,27 +715,51 @@ impl Ocp {
 
     /// Linearize at `it` and write every value of `qp` (its dimensions must be `self.dims()`).
     pub fn linearize(&mut self, it: &Iterate, reference: &Reference, qp: &mut MpcQp) {
+        self.linearize_on(it, reference, qp, None);
+    }
+
+    /// [`Ocp::linearize`], the second half of the chains on `worker` when given (the result
+    /// is the same).
+    pub fn linearize_on(
+        &mut self,
+        it: &Iterate,
+        reference: &Reference,
+        qp: &mut MpcQp,
+        worker: Option<&Worker>,
+    ) {
         debug_assert_eq!(qp.dims, self.dims);
         let (n, m) = (self.dims.horizon, self.dims.particles);
-        let ds = self.settings.ds_m;
+        let n1 = n + 1;
         for k in 0..=n {
             self.refs[k] = reference.at(self.s_node(it.s0, k));
         }
-        for i in 0..=m {
-            for k in 0..=n {
-                let (u, slope) = self.chain_control_and_slope(it, i, k);
-                let idx = self.dims.node(i, k);
-                self.slopes[idx] = slope;
-                self.nodes[idx] = trapezoid::linearize_node(
-                    &self.veh,
-                    &it.x[idx],
-                    &u,
-                    &self.theta[i],
-                    self.refs[k].kappa,
+        let mut nodes = std::mem::take(&mut self.nodes);
+        let mut slopes = std::mem::take(&mut self.slopes);
+        let mut fresh = std::mem::take(&mut self.fresh);
+        let this = &*self;
+        match worker {
+            Some(w) if m >= 2 => {
+                // The nominal chain and the first half of the particles here.
+                let c = 1 + m / 2;
+                let (na, nb) = nodes.split_at_mut(c * n1);
+                let (sa, sb) = slopes.split_at_mut(c * n1);
+                let (fa, fb) = fresh.split_at_mut(c * n1);
+                let (da, db) = qp.dynamics.split_at_mut(c * n);
+                w.join(
+                    || this.linearize_chains(it, c..m + 1, (nb, sb, fb), db),
+                    || this.linearize_chains(it, 0..c, (na, sa, fa), da),
                 );
             }
+            _ => this.linearize_chains(
+                it,
+                0..m + 1,
+                (&mut nodes, &mut slopes, &mut fresh),
+                &mut qp.dynamics,
+            ),
         }
-        self.fill_dynamics(it, qp, ds);
+        self.nodes = nodes;
+        self.slopes = slopes;
+        self.fresh = fresh;
         self.fill_cost(it, qp);
         self.fill_bounds(it, qp);
         self.fill_cvar(it, qp);
@@ -560,44 +774,76 @@ impl Ocp {
         }
     }
 
-    fn fill_dynamics(&self, it: &Iterate, qp: &mut MpcQp, ds: f64) {
-        let (n, m) = (self.dims.horizon, self.dims.particles);
-        let sx = MatXX::from_diagonal(&VecX::from(self.scale.x));
-        let su = nalgebra::Matrix3::from_diagonal(&VecU::from(self.scale.u));
-        let row = MatXX::from_diagonal(&VecX::from(self.scale.x.map(|v| 1.0 / v)));
-        for i in 0..=m {
+    /// The node linearizations (except those the particle simulation left fresh) and the
+    /// dynamics blocks of chains `range`, into `cache` and `blocks` (the range's part of
+    /// `nodes`/`slopes`/`fresh` and of `qp.dynamics`). `self.refs` must be current.
+    fn linearize_chains(
+        &self,
+        it: &Iterate,
+        range: std::ops::Range<usize>,
+        cache: CacheSlices<'_>,
+        blocks: &mut [DynBlock],
+    ) {
+        let n = self.dims.horizon;
+        let n1 = n + 1;
+        let (nodes, slopes, fresh) = cache;
+        for (j, i) in range.clone().enumerate() {
+            for k in 0..=n {
+                let l = j * n1 + k;
+                if std::mem::take(&mut fresh[l]) {
+                    continue;
+                }
+                let (u, slope) = self.chain_control_and_slope(it, i, k);
+                slopes[l] = slope;
+                nodes[l] = trapezoid::linearize_node(
+                    &self.veh,
+                    &it.x[self.dims.node(i, k)],
+                    &u,
+                    &self.theta[i],
+                    self.refs[k].kappa,
+                );
+            }
+        }
+        let ds = self.settings.ds_m;
+        // The scalings are diagonal: `diag(row) · M · diag(col)` entry by entry, which is what
+        // the dense products compute (their other terms are exact zeros) at a tenth of the work.
+        let (sx, su) = (self.scale.x, self.scale.u);
+        let row = self.scale.x.map(|v| 1.0 / v);
+        let xx = |m: &MatXX| MatXX::from_fn(|r, c| row[r] * m[(r, c)] * sx[c]);
+        let xu = |m: &MatXU| MatXU::from_fn(|r, c| row[r] * m[(r, c)] * su[c]);
+        for (j, i) in range.enumerate() {
             for k in 0..n {
                 let (a_idx, b_idx) = (self.dims.node(i, k), self.dims.node(i, k + 1));
+                let (a_l, b_l) = (j * n1 + k, j * n1 + k + 1);
                 let lin = trapezoid::interval_from_nodes(
                     ds,
                     &it.x[a_idx],
                     &it.x[b_idx],
-                    &self.nodes[a_idx],
-                    &self.nodes[b_idx],
+                    &nodes[a_l],
+                    &nodes[b_l],
                 );
-                let blk = &mut qp.dynamics[self.dims.interval(i, k)];
+                let blk = &mut blocks[j * n + k];
                 // Through a clamped control the chain does not feel ū or the feedback.
-                let sat =
-                    |idx: usize| nalgebra::Matrix3::from_diagonal(&VecU::from(self.slopes[idx]));
-                let du_k = lin.du_k * sat(a_idx);
-                let du_k1 = lin.du_k1 * sat(b_idx);
+                let sat = |m: &MatXU, l: usize| MatXU::from_fn(|r, c| m[(r, c)] * slopes[l][c]);
+                let du_k = sat(&lin.du_k, a_l);
+                let du_k1 = sat(&lin.du_k1, b_l);
                 if i == 0 {
-                    blk.a = row * lin.dx_k * sx;
-                    blk.c = row * lin.dx_k1 * sx;
+                    blk.a = xx(&lin.dx_k);
+                    blk.c = xx(&lin.dx_k1);
                     blk.bn = MatXX::zeros();
                     blk.dn = MatXX::zeros();
                 } else {
                     // Δu^i = Δū − K (Δx^i − Δx̄): the feedback folds into the state blocks.
                     let bk: MatXX = du_k * self.gain(i, k);
                     let dk: MatXX = du_k1 * self.gain(i, k + 1);
-                    blk.a = row * (lin.dx_k - bk) * sx;
-                    blk.c = row * (lin.dx_k1 - dk) * sx;
-                    blk.bn = row * bk * sx;
-                    blk.dn = row * dk * sx;
+                    blk.a = xx(&(lin.dx_k - bk));
+                    blk.c = xx(&(lin.dx_k1 - dk));
+                    blk.bn = xx(&bk);
+                    blk.dn = xx(&dk);
                 }
-                blk.b = row * du_k * su;
-                blk.d = row * du_k1 * su;
-                blk.rhs = -(row * lin.f);
+                blk.b = xu(&du_k);
+                blk.d = xu(&du_k1);
+                blk.rhs = -VecX::from_fn(|r, _| row[r] * lin.f[r]);
             }
         }
     }

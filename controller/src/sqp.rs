@@ -11,6 +11,7 @@ use std::time::Instant;
 use crate::ocp::{Evaluation, Iterate, Ocp};
 use crate::qp::{MpcQp, QpBackend, QpSolution, QpStatus, SetupError};
 use crate::reference::Reference;
+use crate::worker::Worker;
 
 /// Settings of the SQP.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,6 +41,12 @@ pub struct SqpSettings {
     /// particles as variables (multiple shooting, paper §IV); the merit function sees them
     /// as what they are, functions of `(x̄, ū)`.
     pub shoot_particles: bool,
+    /// Threads for the particles' work (simulation, linearization; the QP stays on the
+    /// calling thread): 1 (default) runs everything on the calling thread; 2 starts one
+    /// persistent helper ([`crate::worker`]) in [`Sqp::new`] that takes half of the
+    /// particles, with bit-identical results. Two pay only when the helper has a core of its
+    /// own (docs/mpc.md, "One thread or two").
+    pub threads: usize,
 }
 
 impl Default for SqpSettings {
@@ -55,6 +62,7 @@ impl Default for SqpSettings {
             penalty_margin: 2.0,
             second_order_correction: false,
             shoot_particles: true,
+            threads: 1,
         }
     }
 }
@@ -111,6 +119,8 @@ pub struct Sqp<B: QpBackend> {
     sol_soc: QpSolution,
     penalty: f64,
     settings: SqpSettings,
+    /// The helper thread of `settings.threads = 2`.
+    worker: Option<Worker>,
 }
 
 fn elapsed_ns(t: Instant) -> u64 {
@@ -125,6 +135,18 @@ impl<B: QpBackend> Sqp<B> {
         settings: SqpSettings,
     ) -> Result<Self, SetupError> {
         let dims = *ocp.dims();
+        if !(1..=2).contains(&settings.threads) {
+            return Err(SetupError::Settings {
+                what: "SQP threads must be 1 or 2",
+            });
+        }
+        let worker = if settings.threads == 2 {
+            Some(Worker::start().map_err(|_| SetupError::Unsupported {
+                what: "could not start the particle worker thread",
+            })?)
+        } else {
+            None
+        };
         Ok(Self {
             backend: B::setup(&dims, backend)?,
             qp: MpcQp::new(dims)?,
@@ -133,6 +155,7 @@ impl<B: QpBackend> Sqp<B> {
             sol_soc: QpSolution::new(&dims),
             penalty: settings.penalty_min,
             settings,
+            worker,
         })
     }
 
@@ -153,6 +176,11 @@ impl<B: QpBackend> Sqp<B> {
 
     pub fn settings(&self) -> &SqpSettings {
         &self.settings
+    }
+
+    /// The helper thread of [`SqpSettings::threads`] = 2.
+    pub fn worker(&self) -> Option<&Worker> {
+        self.worker.as_ref()
     }
 
     /// Turn particle shooting on or off ([`SqpSettings::shoot_particles`]).
@@ -186,10 +214,11 @@ impl<B: QpBackend> Sqp<B> {
         let span = tracing::info_span!("sqp.linearize").entered();
         let shoot = self.settings.shoot_particles && ocp.dims().particles > 0;
         if shoot {
-            report.particles_lost = ocp.simulate_particles(it, reference) as u32;
-            ocp.settle_risk_variables(it, reference);
+            report.particles_lost =
+                ocp.shoot_and_linearize(it, reference, &mut self.qp, self.worker.as_ref()) as u32;
+        } else {
+            ocp.linearize_on(it, reference, &mut self.qp, self.worker.as_ref());
         }
-        ocp.linearize(it, reference, &mut self.qp);
         drop(span);
         times.linearize_ns = elapsed_ns(t);
 
@@ -227,7 +256,8 @@ impl<B: QpBackend> Sqp<B> {
         for attempt in 0..=self.settings.max_backtracks {
             ocp.apply_step(it, &self.sol, alpha, &mut self.trial);
             if shoot {
-                lost = ocp.simulate_particles(&mut self.trial, reference) as u32;
+                lost = ocp.simulate_particles_on(&mut self.trial, reference, self.worker.as_ref())
+                    as u32;
                 ocp.settle_risk_variables(&mut self.trial, reference);
             }
             eval = ocp.evaluate(&self.trial, reference);

@@ -70,17 +70,22 @@ fn nominal_tick_allocates_only_inside_clarabel() {
 }
 
 #[test]
-fn risk_averse_tick_allocates_nothing_for_m_10_and_100() {
+fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
     use controller::planner::Planner;
     use model::TireSets;
 
     let settings = MpcSettings::default();
     let reference = mpc_support::reference(&settings);
     let tires = TireSets::builtin();
-    for (m, ticks) in [(10, 200), (100, 20)] {
+    // Two threads: the helper is started with the planner, and a handoff allocates nothing.
+    for (m, ticks, threads) in [(10, 200, 1), (100, 20, 1), (10, 100, 2)] {
         let samples = tires.mpc_samples(m, 1).unwrap();
         let thetas: Vec<_> = std::iter::once(tires.nominal).chain(samples).collect();
-        let mut ra = mpc_support::risk_averse(&settings, thetas);
+        let sqp = SqpSettings {
+            threads,
+            ..SqpSettings::default()
+        };
+        let mut ra = mpc_support::risk_averse_with(&settings, thetas, sqp);
         // Along the line at 20 Hz (≈ 1.5 m per tick, through turn 1 for M = 10): every tick
         // shifts the plan, and the held ticks after a failed QP must not allocate either.
         let state_at = |s: f64| mpc_support::state_on_line(&reference, s);
@@ -89,6 +94,15 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100() {
             ra.tick(&state_at(s));
             s += 1.5;
         }
+        // The helper thread counts its own allocations (the counter is per thread).
+        let on_helper = |ra: &controller::risk::RiskAverse<_>| {
+            let mut n = 0;
+            if let Some(w) = ra.rti().sqp().worker() {
+                w.join(|| n = alloc_counter::so_far(), || ());
+            }
+            n
+        };
+        let helper_before = on_helper(&ra);
         let (fresh, allocations) = alloc_counter::count(|| {
             let mut fresh = 0;
             for _ in 0..ticks {
@@ -97,13 +111,18 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100() {
             }
             fresh
         });
+        let helper = on_helper(&ra) - helper_before;
+        assert_eq!(
+            helper, 0,
+            "M = {m}: the helper thread allocated {helper} times"
+        );
         assert!(
             2 * fresh >= ticks,
-            "M = {m}: only {fresh} of {ticks} ticks planned"
+            "M = {m}, {threads} thread(s): only {fresh} of {ticks} ticks planned"
         );
         assert_eq!(
             allocations, 0,
-            "M = {m}: {allocations} allocations in {ticks} ticks"
+            "M = {m}, {threads} thread(s): {allocations} allocations in {ticks} ticks"
         );
     }
 }

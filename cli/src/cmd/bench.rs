@@ -46,6 +46,14 @@ pub struct Args {
     /// to `--out`.
     #[arg(long, value_delimiter = ',')]
     pub samples_sweep: Vec<usize>,
+    /// Threads of the risk-averse MPC's particle work (1 or 2; 2 starts one helper thread,
+    /// see `controller::worker`).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Shadow mode: write the states the shadow planner ticked on to this file, one tick a
+    /// line (8 numbers), to replay them offline (`cargo bench -p controller --bench ra_tick`).
+    #[arg(long)]
+    pub dump_states: Option<std::path::PathBuf>,
     /// Directory for the sweep's table, JSON and plot.
     #[arg(long, default_value = "out")]
     pub out: std::path::PathBuf,
@@ -61,6 +69,8 @@ pub struct Report {
     /// Whether the controller ran in shadow mode (the nominal MPC drove).
     pub shadow: bool,
     pub samples: usize,
+    /// Threads of the particle work (`--threads`).
+    pub threads: usize,
     pub horizon: usize,
     pub rate_hz: f64,
     pub scenario: String,
@@ -84,6 +94,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
     let mut spec = ControllerSpec::new(kind);
     spec.samples = args.samples;
     spec.backend = backend;
+    spec.sqp.threads = args.threads;
     let reference = lab.reference(spec.mpc.planning_margin_m)?;
     let scenario = Scenario::resolve(&args.scenario, world.track.lap_length())
         .context("loading the scenario")?;
@@ -105,6 +116,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         backend: planner.backend_name().to_owned(),
         shadow: false,
         samples: planner.particles(),
+        threads: spec.sqp.threads,
         horizon: spec.mpc.horizon,
         rate_hz: rate,
         scenario: args.scenario.clone(),
@@ -156,6 +168,15 @@ fn shadow(
     let mut sh = Shadow::new(driver, planner, every as u32, capacity);
     let result = run(&lab.world, &run_spec, &mut sh).context("running the closed loop")?;
     let t = sh.times();
+    if let Some(path) = &args.dump_states {
+        let mut text = String::new();
+        for x in &t.states {
+            let line: Vec<String> = x.iter().map(|v| format!("{v:e}")).collect();
+            text += &line.join(" ");
+            text.push('\n');
+        }
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
     let ms = |v: &[u64]| Percentiles::of(&mut v.to_vec());
     let iters = &t.qp_iterations;
     Ok(Report {
@@ -163,6 +184,7 @@ fn shadow(
         backend,
         shadow: true,
         samples: particles,
+        threads: spec.sqp.threads,
         horizon: spec.mpc.horizon,
         rate_hz: rate,
         scenario: args.scenario.clone(),
@@ -198,6 +220,7 @@ pub fn sweep_samples(args: &Args) -> anyhow::Result<Vec<Report>> {
             samples: Some(m),
             shadow: true,
             samples_sweep: Vec::new(),
+            dump_states: None,
             controller: args.controller.clone(),
             scenario: args.scenario.clone(),
             backend: args.backend.clone(),
@@ -239,9 +262,10 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
         reports.iter().map(|r| (r.samples as f64, f(r))).collect()
     };
     let chart = LineChart::new(format!(
-        "risk-averse MPC tick against M (N = {}, {}, shadow mode, one core)",
+        "risk-averse MPC tick against M (N = {}, {}, shadow mode, {} thread(s))",
         reports.first().map_or(0, |r| r.horizon),
-        reports.first().map_or("", |r| r.backend.as_str())
+        reports.first().map_or("", |r| r.backend.as_str()),
+        args.threads
     ))
     .x_axis("particles M", "-")
     .y_axis("tick", "ms")
@@ -269,11 +293,12 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{} MPC (M = {}, N = {}, {}) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
+        "{} MPC (M = {}, N = {}, {}, {} thread(s)) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
         r.controller,
         r.samples,
         r.horizon,
         r.backend,
+        r.threads,
         r.rate_hz,
         if r.shadow {
             " in shadow mode (the nominal MPC drove)"

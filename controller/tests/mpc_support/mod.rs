@@ -47,6 +47,15 @@ pub fn risk_averse(
     settings: &MpcSettings,
     thetas: Vec<TireParams>,
 ) -> controller::risk::RiskAverse<controller::qp::condensed_ipm::CondensedIpm> {
+    risk_averse_with(settings, thetas, controller::sqp::SqpSettings::default())
+}
+
+/// [`risk_averse`] with the SQP settings `sqp` (e.g. two threads).
+pub fn risk_averse_with(
+    settings: &MpcSettings,
+    thetas: Vec<TireParams>,
+    sqp: controller::sqp::SqpSettings,
+) -> controller::risk::RiskAverse<controller::qp::condensed_ipm::CondensedIpm> {
     use controller::lqr::{self, LqrSettings};
     use controller::qp::condensed_ipm::CondensedIpmSettings;
     let veh = VehicleConfig::builtin();
@@ -55,7 +64,7 @@ pub fn risk_averse(
         ocp(settings, thetas.clone()),
         reference.clone(),
         &CondensedIpmSettings::default(),
-        controller::sqp::SqpSettings::default(),
+        sqp,
     )
     .unwrap();
     let schedules = lqr::gain_schedules(

@@ -1,0 +1,140 @@
+//! The risk-averse tick's fast paths compute exactly what the plain ones do: two threads plan
+//! bit-identically to one, and the fused shoot-and-linearize gives the iterate and the QP of
+//! simulate → settle → linearize, bit for bit.
+
+mod mpc_support;
+
+use controller::ocp::{Iterate, Ocp};
+use controller::planner::Planner;
+use controller::qp::{MpcQp, VecX};
+use controller::reference::Reference;
+use controller::rti::Plan;
+use controller::settings::MpcSettings;
+use controller::sqp::SqpSettings;
+use model::TireSets;
+
+fn thetas(m: usize) -> Vec<model::TireParams> {
+    let tires = TireSets::builtin();
+    std::iter::once(tires.nominal)
+        .chain(tires.mpc_samples(m, 1).unwrap())
+        .collect()
+}
+
+/// Everything of a plan but its timings.
+fn same_plan(a: &Plan, b: &Plan) -> bool {
+    a.s0 == b.s0
+        && a.u == b.u
+        && a.x == b.x
+        && a.status == b.status
+        && a.qp_status == b.qp_status
+        && a.alpha == b.alpha
+        && a.step == b.step
+        && a.qp_iterations == b.qp_iterations
+        && a.max_defect == b.max_defect
+        && a.particles_lost == b.particles_lost
+}
+
+#[test]
+fn two_threads_plan_bit_identically_to_one() {
+    let settings = MpcSettings::default();
+    let reference = mpc_support::reference(&settings);
+    // M = 10 through turn 1 (particles lost and QPs failing on the way), and an odd M.
+    for (m, ticks) in [(10, 60), (5, 20)] {
+        let one = SqpSettings::default();
+        let two = SqpSettings {
+            threads: 2,
+            ..SqpSettings::default()
+        };
+        let mut a = mpc_support::risk_averse_with(&settings, thetas(m), one);
+        let mut b = mpc_support::risk_averse_with(&settings, thetas(m), two);
+        let start = mpc_support::state_on_line(&reference, 10.0);
+        assert!(same_plan(a.prime(&start, 20), b.prime(&start, 20)));
+        let mut s = 10.0;
+        for t in 0..ticks {
+            let x = mpc_support::state_on_line(&reference, s);
+            let (pa, pb) = (a.tick(&x).clone(), b.tick(&x));
+            assert!(same_plan(&pa, pb), "M = {m}, tick {t}: plans differ");
+            s += 1.5;
+        }
+    }
+}
+
+#[test]
+fn one_or_two_threads_only() {
+    let settings = MpcSettings::default();
+    let ocp = mpc_support::ocp(&settings, thetas(2));
+    for threads in [0, 3] {
+        let sqp = SqpSettings {
+            threads,
+            ..SqpSettings::default()
+        };
+        let r = controller::sqp::Sqp::<controller::qp::condensed_ipm::CondensedIpm>::new(
+            &ocp,
+            &Default::default(),
+            sqp,
+        );
+        assert!(r.is_err(), "threads = {threads} accepted");
+    }
+}
+
+/// A planner's assembler and iterate after `ticks` ticks along the racing line from 10 m
+/// (gains installed, a linearization and a QP solution in place).
+fn warmed_up(
+    m: usize,
+    ticks: usize,
+) -> (
+    controller::risk::RiskAverse<controller::qp::condensed_ipm::CondensedIpm>,
+    Reference,
+) {
+    let settings = MpcSettings::default();
+    let reference = mpc_support::reference(&settings);
+    let mut ra = mpc_support::risk_averse(&settings, thetas(m));
+    let mut s = 10.0;
+    for _ in 0..ticks {
+        ra.tick(&mpc_support::state_on_line(&reference, s));
+        s += 1.5;
+    }
+    (ra, reference)
+}
+
+fn max_particle_defect(ocp: &Ocp, it: &Iterate, reference: &Reference) -> f64 {
+    let dims = *ocp.dims();
+    let mut f = vec![VecX::zeros(); dims.chains() * dims.horizon];
+    ocp.residuals(it, reference, &mut f);
+    f[dims.horizon..]
+        .iter()
+        .map(|v| v.amax())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn shoot_and_linearize_is_simulate_settle_linearize() {
+    for ticks in [3, 30] {
+        let (ra, reference) = warmed_up(10, ticks);
+        let (ocp, it) = (ra.rti().ocp(), ra.rti().iterate());
+        let dims = *ocp.dims();
+        // Move the particles off their solution, as the shift of a tick does.
+        let mut start = it.clone();
+        for v in &mut start.x[dims.horizon + 1..] {
+            v[1] *= 1.0 + 1e-3;
+        }
+        let (mut fused, mut plain) = (ocp.clone(), ocp.clone());
+        let (mut it_f, mut it_p) = (start.clone(), start.clone());
+        let (mut qp_f, mut qp_p) = (MpcQp::new(dims).unwrap(), MpcQp::new(dims).unwrap());
+        let lost_f = fused.shoot_and_linearize(&mut it_f, &reference, &mut qp_f, None);
+        let lost_p = plain.simulate_particles(&mut it_p, &reference);
+        plain.settle_risk_variables(&mut it_p, &reference);
+        plain.linearize(&it_p, &reference, &mut qp_p);
+        assert_eq!(lost_f, lost_p, "after {ticks} ticks");
+        assert_eq!(it_f, it_p, "after {ticks} ticks: iterates differ");
+        assert_eq!(qp_f, qp_p, "after {ticks} ticks: QPs differ");
+        // Two threads for the simulation and the linearization: the same again.
+        let worker = controller::worker::Worker::start().unwrap();
+        let mut two = ocp.clone();
+        let mut it_2 = start.clone();
+        let mut qp_2 = MpcQp::new(dims).unwrap();
+        let lost_2 = two.shoot_and_linearize(&mut it_2, &reference, &mut qp_2, Some(&worker));
+        assert_eq!((lost_2, &it_2, &qp_2), (lost_f, &it_f, &qp_f));
+        assert!(max_particle_defect(ocp, &it_f, &reference) < 1e-8 || lost_f > 0);
+    }
+}
