@@ -87,6 +87,14 @@ pub struct LqrSettings {
     /// Sweeps before giving up: laps of the periodic recursion, or Riccati iterations per node
     /// for the frozen gains.
     pub max_iterations: usize,
+    /// Least rear-wheel-speed gain of the rear torque, `K[τ_comb,r, ω_r] ≥` this
+    /// [N m per rad/s] (0: the LQR's own gain, the paper's). The LQR around the dry line,
+    /// where the rear tire adheres and its slip stiffness damps the wheel, chooses a *negative*
+    /// gain (more torque when the wheel turns faster than the nominal's, more brake when it is
+    /// slower); for a sample whose rear tire slides under the nominal's torques that feedback
+    /// runs the wheel away (the particle's ω_r reached +1000 and −980 rad/s). A positive floor
+    /// is a wheel-slip (traction/ABS) feedback in the particles' control law.
+    pub wheel_speed_gain_min: f64,
 }
 
 impl Default for LqrSettings {
@@ -127,6 +135,7 @@ impl LqrSettings {
             grid_m: 3.0,
             tolerance: 1e-9,
             max_iterations: 10_000,
+            wheel_speed_gain_min: 0.0,
         }
     }
 
@@ -554,7 +563,13 @@ pub fn gain_schedule(
 ) -> Result<GainSchedule, LqrError> {
     settings.validate()?;
     let model = LinearModel::lap(veh, reference, theta, settings.grid_m)?;
-    let lqr = lap_lqr(&model, settings)?;
+    let mut lqr = lap_lqr(&model, settings)?;
+    let (tau_r, omega_r) = (model::vehicle::iu::TAU_R, model::vehicle::ix::OMEGA_R);
+    if settings.wheel_speed_gain_min > 0.0 {
+        for k in &mut lqr.gains {
+            k[(tau_r, omega_r)] = k[(tau_r, omega_r)].max(settings.wheel_speed_gain_min);
+        }
+    }
     Ok(GainSchedule::from_lqr(&lqr, model.ds_m))
 }
 

@@ -39,6 +39,10 @@ pub struct Args {
     /// MPC horizon N (intervals of 3 m; default 32 as in the paper).
     #[arg(long)]
     pub horizon: Option<usize>,
+    /// Risk-averse: least rear-wheel-speed gain of the particles' rear torque feedback
+    /// [N m per rad/s] (`LqrSettings::wheel_speed_gain_min`; 0, the default, keeps the LQR's).
+    #[arg(long, default_value_t = 0.0)]
+    pub wheel_speed_gain: f64,
     /// Also write the summary as JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -61,6 +65,7 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
     let mut controller = ControllerConfig::paper(kind);
     controller.spec.backend = backend;
     controller.spec.iterations_per_tick = args.sqp_iterations;
+    controller.spec.lqr.wheel_speed_gain_min = args.wheel_speed_gain;
     if let Some(n) = args.horizon {
         controller.spec.mpc.horizon = n;
     }
