@@ -121,6 +121,9 @@ pub enum LqrSettingsError {
     /// `max_iterations` is zero.
     #[error("LQR max_iterations must be ≥ 1")]
     MaxIterations,
+    /// The wheel-speed gain floor is negative or not finite.
+    #[error("LQR wheel_speed_gain_min must be finite and ≥ 0")]
+    WheelSpeedGain,
 }
 
 impl LqrSettings {
@@ -161,6 +164,9 @@ impl LqrSettings {
         }
         if self.max_iterations == 0 {
             return Err(LqrSettingsError::MaxIterations);
+        }
+        if !(self.wheel_speed_gain_min.is_finite() && self.wheel_speed_gain_min >= 0.0) {
+            return Err(LqrSettingsError::WheelSpeedGain);
         }
         Ok(())
     }

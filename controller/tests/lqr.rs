@@ -479,6 +479,32 @@ fn install_writes_the_schedule_at_the_horizon_nodes() {
 }
 
 #[test]
+fn the_wheel_speed_gain_floor_bounds_the_rear_torque_gain_and_nothing_else() {
+    let (veh, r, theta) = (vehicle(), reference(), TireSets::builtin().mpc[0]);
+    let plain = lqr::gain_schedule(&veh, &r, &theta, &LqrSettings::default()).unwrap();
+    let floored = LqrSettings {
+        wheel_speed_gain_min: 300.0,
+        ..LqrSettings::default()
+    };
+    let floored = lqr::gain_schedule(&veh, &r, &theta, &floored).unwrap();
+    let (tau_r, omega_r) = (model::vehicle::iu::TAU_R, model::vehicle::ix::OMEGA_R);
+    // The LQR around the dry line picks a negative wheel-speed gain somewhere (docs/mpc.md).
+    assert!(plain.gains().iter().any(|k| k[(tau_r, omega_r)] < 0.0));
+    for (p, f) in plain.gains().iter().zip(floored.gains()) {
+        for row in 0..p.nrows() {
+            for col in 0..p.ncols() {
+                let want = if (row, col) == (tau_r, omega_r) {
+                    p[(row, col)].max(300.0)
+                } else {
+                    p[(row, col)]
+                };
+                assert_eq!(f[(row, col)], want, "gain ({row}, {col})");
+            }
+        }
+    }
+}
+
+#[test]
 fn bad_settings_are_refused() {
     fn copy_error<E: Copy + Eq + std::error::Error>(e: E) -> E {
         e
@@ -535,6 +561,20 @@ fn bad_settings_are_refused() {
                 ..ok
             },
             LqrSettingsError::MaxIterations,
+        ),
+        (
+            LqrSettings {
+                wheel_speed_gain_min: -1.0,
+                ..ok
+            },
+            LqrSettingsError::WheelSpeedGain,
+        ),
+        (
+            LqrSettings {
+                wheel_speed_gain_min: f64::INFINITY,
+                ..ok
+            },
+            LqrSettingsError::WheelSpeedGain,
         ),
     ];
     let (veh, r, theta) = (vehicle(), reference(), TireSets::builtin().nominal);
