@@ -511,7 +511,7 @@ fn bad_settings_are_refused() {
     }
     let ok = LqrSettings::default();
     assert_eq!(ok.validate(), Ok(()));
-    let cases: [(LqrSettings, LqrSettingsError); 8] = [
+    let cases: [(LqrSettings, LqrSettingsError); 10] = [
         (
             LqrSettings {
                 state_weights: [1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0],
