@@ -111,6 +111,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     spec.mpc.horizon = arg(2, "32").parse()?;
     let iterations: usize = arg(3, "1").parse()?;
     spec.mpc.alpha = arg(4, "0.1").parse()?;
+    if let Ok(v) = std::env::var("RAMP_QBETA") {
+        spec.mpc.weights.q[ix::BETA] = v.parse()?;
+    }
     if let Ok(v) = std::env::var("RAMP_WHEEL_GAIN") {
         spec.lqr.wheel_speed_gain_min = v.parse()?;
     }

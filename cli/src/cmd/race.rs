@@ -43,6 +43,10 @@ pub struct Args {
     /// [N m per rad/s] (`LqrSettings::wheel_speed_gain_min`; 0, the default, keeps the LQR's).
     #[arg(long, default_value_t = 0.0)]
     pub wheel_speed_gain: f64,
+    /// Override the MPC's sideslip weight `Q_β` [1/rad²] (default: `MpcSettings`' 1); it
+    /// weighs every chain, the risk-averse MPC's particles included.
+    #[arg(long)]
+    pub q_beta: Option<f64>,
     /// Also write the summary as JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -66,6 +70,9 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
     controller.spec.backend = backend;
     controller.spec.iterations_per_tick = args.sqp_iterations;
     controller.spec.lqr.wheel_speed_gain_min = args.wheel_speed_gain;
+    if let Some(q) = args.q_beta {
+        controller.spec.mpc.weights.q[model::vehicle::ix::BETA] = q;
+    }
     if let Some(n) = args.horizon {
         controller.spec.mpc.horizon = n;
     }
