@@ -122,7 +122,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             continue;
         }
         last = st[ix::T];
-        let mut line = st.clone();
+        let mut line = *st;
         let rf = reference.at(st[ix::T]);
         line[..7].copy_from_slice(&rf.x[..7]);
         print!(
