@@ -198,4 +198,27 @@ fn bad_names_and_shards_are_clear_errors() {
         }
         assert!(!e.contains("panicked"), "{args:?}: {e}");
     }
+    // `race` overrides: a bad compute delay is refused by the argument parser (exit 2), a
+    // zero iteration count before any run starts (exit 1).
+    let race: [(&[&str], i32, &str); 3] = [
+        (
+            &["race", "--compute-delay-ms", "1.5"],
+            2,
+            "whole milliseconds",
+        ),
+        (&["race", "--compute-delay-ms", "2000"], 2, "0..=1000"),
+        (&["race", "--sqp-iterations", "0"], 1, "--sqp-iterations"),
+    ];
+    for (args, code, needle) in race {
+        let o = Command::new(env!("CARGO_BIN_EXE_ramp"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(code), "{args:?}");
+        let e = stderr(&o);
+        assert!(
+            e.contains(needle) && !e.contains("panicked"),
+            "{args:?}: {e}"
+        );
+    }
 }

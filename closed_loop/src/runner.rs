@@ -183,6 +183,9 @@ pub struct TickStats {
     pub qp_infeasible: u64,
     pub qp_limit: u64,
     pub qp_other: u64,
+    /// Ticks skipped because the previous tick's plan was still being computed (its
+    /// compute delay longer than the period).
+    pub skipped_busy: u64,
     pub p50_ms: f64,
     pub p99_ms: f64,
     pub max_ms: f64,
@@ -390,6 +393,7 @@ pub fn run_with_faults(
     let mut crossings = 0;
     let mut lap_start = f64::NAN;
     let max_steps = (spec.max_time_s * 1000.0).ceil() as u64;
+    let mut skipped_busy = 0;
     for step in 0..max_steps {
         let now = step * STEP_NS;
         let mut extra_delay = 0;
@@ -414,7 +418,20 @@ pub fn run_with_faults(
                 }
             }
         }
+        // A plan that is done by now reaches the actuator before the next tick starts.
+        if let Some((at, msg)) = &pending
+            && *at <= now
+        {
+            // A rejected plan leaves the previous one in force; the actuator counts it.
+            let _ = actuator.set_plan(msg, now);
+            pending = None;
+        }
         let mut due = now.is_multiple_of(spec.controller_period_ns) && have_state;
+        if due && pending.is_some() {
+            // The controller is one thread: a tick still computing makes it skip this one.
+            skipped_busy += 1;
+            due = false;
+        }
         if due && faults.is_active() {
             let valid = state.validate().is_ok() && state.validity == StateValidity::Valid.as_u8();
             due = valid && state.header.seq != ticked_seq;
@@ -468,16 +485,8 @@ pub fn run_with_faults(
             )
             .is_ok()
             {
-                // A plan still in flight when the next one is computed is superseded.
                 pending = Some((now + delay, plan_msg));
             }
-        }
-        if let Some((at, msg)) = &pending
-            && *at <= now
-        {
-            // A rejected plan leaves the previous one in force; the actuator counts it.
-            let _ = actuator.set_plan(msg, now);
-            pending = None;
         }
         actuator.step(now, have_state.then_some(&state), &mut cmd);
         match cmd.mode() {
@@ -562,6 +571,7 @@ pub fn run_with_faults(
         qp_infeasible,
         qp_limit,
         qp_other,
+        skipped_busy,
         p50_ms: percentile_ms(&tick_ns, 0.5),
         p99_ms: percentile_ms(&tick_ns, 0.99),
         max_ms: tick_ns.last().map_or(0.0, |v| *v as f64 * 1e-6),

@@ -1,5 +1,5 @@
 //! The nominal MPC in the lock-step closed loop: it races the dry oval at the racing line's
-//! pace without drifting, and it spins out on the wet patch, as the paper's nominal MPC did.
+//! pace without drifting (its spin on the wet patch is in `paper_result.rs`).
 
 use closed_loop::{ControllerKind, ControllerSpec, Outcome, RunSpec, World, controllers, run};
 use controller::reference::ReferenceFile;
@@ -43,22 +43,6 @@ fn nominal_mpc_laps_the_dry_oval_at_the_racing_line_pace() {
     assert!(r.min_margin_m > 0.0, "margin {}", r.min_margin_m);
     assert_eq!(r.ticks.fresh, r.ticks.ticks, "every tick planned");
     assert!(r.top_speed_mps > 35.0);
-}
-
-#[test]
-fn nominal_mpc_spins_out_on_the_wet_patch() {
-    let (world, mut planner) = world_and_planner();
-    let wet = Scenario::resolve("wet", world.track.lap_length()).unwrap();
-    let r = run(&world, &RunSpec::new(wet, 1, 100.0), planner.as_mut()).unwrap();
-    let Outcome::SpunOut { s_m, .. } = r.outcome else {
-        panic!("expected a spin, got {:?}", r.outcome)
-    };
-    // On the patch (s ∈ [520, 616.33) on the centerline) or just after it.
-    let s = s_m.rem_euclid(world.track.lap_length());
-    assert!(
-        (520.0..world.track.lap_length()).contains(&s) || s < 45.0,
-        "spun at s = {s}"
-    );
 }
 
 #[test]

@@ -116,9 +116,44 @@ pub struct ControllerSpec {
     pub iterations_per_tick: usize,
 }
 
+/// The risk-averse MPC's sideslip weight `Q_β` [1/rad²] (the nominal MPC keeps
+/// [`MpcSettings`]' 1). With 1, the low-μ particles plan to slide at |β| 0.30–0.36 rad inside
+/// the CVaR bound and the wet patch spins the car (docs/mpc.md, "Closed loop").
+pub const RISK_AVERSE_Q_BETA: f64 = 10.0;
+
+/// The least gain of the particles' rear torque on the rear wheel speed [N m per rad/s]
+/// ([`LqrSettings::wheel_speed_gain_min`]). The periodic LQR's own gain is −16 … −30 before
+/// turn 2; harmless while the rear tire adheres, it runs a sliding low-μ particle's wheel away
+/// (docs/mpc.md, "Closed loop", item 5).
+pub const RISK_AVERSE_WHEEL_SPEED_GAIN_MIN: f64 = 1000.0;
+
+/// SQP iterations per tick of the risk-averse MPC. A feasible RA-OCP exists only 3–5 ticks
+/// after the CVaR first bites (`closed_loop/examples/feas_probe.rs`); one iteration per tick
+/// does not keep up with it, three do (docs/mpc.md, "Closed loop").
+pub const RISK_AVERSE_ITERATIONS_PER_TICK: usize = 3;
+
 impl ControllerSpec {
-    /// The paper's controller `kind` with the default settings.
+    /// The controller `kind` with its default settings: the paper's, and for the risk-averse
+    /// MPC the three changes with which it reproduces the paper's result in closed loop
+    /// ([`RISK_AVERSE_Q_BETA`], [`RISK_AVERSE_WHEEL_SPEED_GAIN_MIN`],
+    /// [`RISK_AVERSE_ITERATIONS_PER_TICK`]).
     pub fn new(kind: ControllerKind) -> Self {
+        let paper = Self::paper(kind);
+        match kind {
+            ControllerKind::Nominal | ControllerKind::NominalLowMu => paper,
+            ControllerKind::RiskAverse => {
+                let mut spec = paper;
+                spec.mpc.weights.q[model::vehicle::ix::BETA] = RISK_AVERSE_Q_BETA;
+                spec.lqr.wheel_speed_gain_min = RISK_AVERSE_WHEEL_SPEED_GAIN_MIN;
+                spec.iterations_per_tick = RISK_AVERSE_ITERATIONS_PER_TICK;
+                spec
+            }
+        }
+    }
+
+    /// The controller `kind` exactly as the paper states it: [`MpcSettings`]' weights, the
+    /// LQR's own gains and one SQP iteration per tick (the real-time iteration).
+    pub fn paper(kind: ControllerKind) -> Self {
         Self {
             kind,
             mpc: MpcSettings::default(),

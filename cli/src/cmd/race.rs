@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use closed_loop::experiment::{ControllerConfig, Lab, PerturbationRange, Plan, Record, Summary};
-use closed_loop::{BackendKind, ControllerKind};
+use closed_loop::{BackendKind, ComputeDelay, ControllerKind};
 
 use crate::cmd::args::VehicleArg;
 use crate::cmd::experiment::{print_progress, scenarios, summary_text, write_json};
@@ -33,20 +33,25 @@ pub struct Args {
     /// Controller rate [Hz] (default: the paper's, 100 Hz nominal, 20 Hz risk-averse).
     #[arg(long)]
     pub rate_hz: Option<f64>,
-    /// SQP iterations per controller tick (1: the paper's real-time iteration).
-    #[arg(long, default_value_t = 1)]
-    pub sqp_iterations: usize,
+    /// SQP iterations per controller tick (1: the paper's real-time iteration; default: the
+    /// controller's, 1 for the nominal MPCs and 3 for the risk-averse one).
+    #[arg(long)]
+    pub sqp_iterations: Option<usize>,
     /// MPC horizon N (intervals of 3 m; default 32 as in the paper).
     #[arg(long)]
     pub horizon: Option<usize>,
     /// Risk-averse: least rear-wheel-speed gain of the particles' rear torque feedback
-    /// [N m per rad/s] (`LqrSettings::wheel_speed_gain_min`; 0, the default, keeps the LQR's).
-    #[arg(long, default_value_t = 0.0)]
-    pub wheel_speed_gain: f64,
-    /// Override the MPC's sideslip weight `Q_β` [1/rad²] (default: `MpcSettings`' 1); it
-    /// weighs every chain, the risk-averse MPC's particles included.
+    /// [N m per rad/s] (`LqrSettings::wheel_speed_gain_min`; default 1000; 0 keeps the LQR's).
+    #[arg(long)]
+    pub wheel_speed_gain: Option<f64>,
+    /// Override the MPC's sideslip weight `Q_β` [1/rad²] (default: 1 for the nominal MPCs, 10
+    /// for the risk-averse one); it weighs every chain, the risk-averse MPC's particles included.
     #[arg(long)]
     pub q_beta: Option<f64>,
+    /// When a tick's plan reaches the actuator: a fixed delay in whole milliseconds (default
+    /// 5, deterministic), or `measured` (the tick's own wall time, which depends on the machine).
+    #[arg(long, default_value = "5", value_parser = parse_compute_delay)]
+    pub compute_delay_ms: ComputeDelay,
     /// Also write the summary as JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -68,8 +73,13 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
     let lab = Lab::builtin(args.vehicle.load()?)?;
     let mut controller = ControllerConfig::paper(kind);
     controller.spec.backend = backend;
-    controller.spec.iterations_per_tick = args.sqp_iterations;
-    controller.spec.lqr.wheel_speed_gain_min = args.wheel_speed_gain;
+    if let Some(n) = args.sqp_iterations {
+        anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
+        controller.spec.iterations_per_tick = n;
+    }
+    if let Some(gain) = args.wheel_speed_gain {
+        controller.spec.lqr.wheel_speed_gain_min = gain;
+    }
     if let Some(q) = args.q_beta {
         controller.spec.mpc.weights.q[model::vehicle::ix::BETA] = q;
     }
@@ -88,11 +98,25 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
         plan.perturbation = PerturbationRange::NONE;
     }
     plan.trace_every_ms = 0;
+    plan.compute_delay = args.compute_delay_ms;
     let records = lab
         .execute(&plan, &plan.runs(), &print_progress)
         .context("running the closed loop")?;
     let summary = Summary::new(&plan, &lab.tires, &records);
     Ok((records, summary))
+}
+
+/// `measured`, or whole milliseconds in 0..=1000.
+fn parse_compute_delay(s: &str) -> Result<ComputeDelay, String> {
+    if s == "measured" {
+        return Ok(ComputeDelay::Measured);
+    }
+    match s.parse::<u64>() {
+        Ok(ms) if ms <= 1000 => Ok(ComputeDelay::Fixed(ms * 1_000_000)),
+        _ => Err(format!(
+            "expected `measured` or whole milliseconds in 0..=1000, got `{s}`"
+        )),
+    }
 }
 
 pub fn run_cmd(args: Args) -> anyhow::Result<()> {

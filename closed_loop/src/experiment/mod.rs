@@ -21,7 +21,7 @@ use model::scenario::Scenario;
 use model::{ConfigError, TireSets, VehicleConfig};
 use rayon::prelude::*;
 
-use crate::runner::{RunError, RunSpec, TraceSample, World, run};
+use crate::runner::{ComputeDelay, RunError, RunSpec, TraceSample, World, run};
 
 pub use perturbation::{Perturbation, PerturbationRange};
 pub use summary::{ControllerInfo, GroupSummary, RunSummary, Summary};
@@ -67,6 +67,8 @@ pub struct Plan {
     pub trace_every_ms: u32,
     /// Simulated-time limit of a run [s]; a run still going then ends as timed out.
     pub max_time_s: f64,
+    /// When a tick's plan reaches the actuator (default: a fixed 5 ms, deterministic).
+    pub compute_delay: ComputeDelay,
 }
 
 /// One run of a plan, by index into its scenarios and controllers.
@@ -97,6 +99,7 @@ impl Plan {
             perturbation: PerturbationRange::DEFAULT,
             trace_every_ms: 10,
             max_time_s: Self::default_max_time_s(laps),
+            compute_delay: ComputeDelay::Fixed(5_000_000),
         }
     }
 
@@ -266,6 +269,7 @@ impl Lab {
         run_spec.seed = plan.seed.wrapping_add(planned.run as u64);
         run_spec.trace_every_ms = plan.trace_every_ms;
         run_spec.max_time_s = plan.max_time_s;
+        run_spec.compute_delay = plan.compute_delay;
         let wall = Instant::now();
         let mut result = run(&self.world, &run_spec, planner.as_mut())
             .map_err(|source| ExperimentError::Run { what, source })?;

@@ -195,6 +195,11 @@ pub struct ControllerInfo {
     pub alpha: Option<f64>,
     pub horizon: usize,
     pub iterations_per_tick: usize,
+    /// Sideslip weight `Q_β` [1/rad²].
+    pub q_beta: f64,
+    /// Least rear-wheel-speed gain of the particles' feedback [N m per rad/s] (risk-averse
+    /// only; 0: the LQR's own).
+    pub wheel_speed_gain_min: Option<f64>,
     pub backend: String,
 }
 
@@ -214,6 +219,8 @@ impl ControllerInfo {
             alpha: risk_averse.then_some(c.spec.mpc.alpha),
             horizon: c.spec.mpc.horizon,
             iterations_per_tick: c.spec.iterations_per_tick,
+            q_beta: c.spec.mpc.weights.q[model::vehicle::ix::BETA],
+            wheel_speed_gain_min: risk_averse.then_some(c.spec.lqr.wheel_speed_gain_min),
             backend: match c.spec.backend {
                 BackendKind::CondensedIpm => "condensed-ipm",
                 BackendKind::Clarabel => "clarabel",
