@@ -1,6 +1,7 @@
-//! The fault matrix in the lock-step loop, nominal MPC on the dry oval: each case asserts its
-//! outcome (on track, no spin, fallback within its threshold, recovery), not just that
-//! nothing panicked. The runs are short; see docs/faults.md for the full matrix.
+//! The fault matrix in the lock-step loop, nominal MPC on the dry oval (and the risk-averse
+//! MPC on the wet one for random drops): each case asserts its outcome (on track, no spin,
+//! fallback within its threshold, recovery), not just that nothing panicked. The runs are
+//! short; see docs/faults.md for the full matrix.
 
 use closed_loop::experiment::{ControllerConfig, Lab};
 use closed_loop::fault_matrix::{Case, CaseResult, TURN2_ENTRY_S_M, Verdict, run_case};
@@ -19,16 +20,34 @@ fn run_nominal_dry(
     laps: u32,
     max_time_s: f64,
 ) -> CaseResult {
+    run_on(
+        ControllerKind::Nominal,
+        "dry",
+        name,
+        faults,
+        laps,
+        max_time_s,
+    )
+}
+
+fn run_on(
+    kind: ControllerKind,
+    scenario: &str,
+    name: &'static str,
+    faults: FaultPlan,
+    laps: u32,
+    max_time_s: f64,
+) -> CaseResult {
     let lab = Lab::builtin(VehicleConfig::builtin()).unwrap();
-    let dry = Scenario::resolve("dry", lab.world.track.lap_length()).unwrap();
-    let controller = ControllerConfig::paper(ControllerKind::Nominal);
+    let scenario = Scenario::resolve(scenario, lab.world.track.lap_length()).unwrap();
+    let controller = ControllerConfig::paper(kind);
     let case = Case {
         name,
         faults,
         laps,
         max_time_s,
     };
-    run_case(&lab, &controller, &dry, &case).unwrap()
+    run_case(&lab, &controller, &scenario, &case).unwrap()
 }
 
 fn ins_fault(kind: InsFaultKind, t_s: f64, duration_s: f64) -> FaultPlan {
@@ -56,6 +75,23 @@ fn thirty_percent_random_drops_still_complete_the_lap() {
     // About 30 % of ≈ 3200 ticks were lost, and the actuator never fell back.
     let lost = r.faults.ticks_dropped as f64;
     assert!((700.0..1300.0).contains(&lost), "dropped {lost}");
+    assert!(!r.faults.went_fallback, "{:?}", r.faults);
+}
+
+#[test]
+fn thirty_percent_of_risk_averse_ticks_dropped_still_complete_the_wet_lap() {
+    let mut faults = FaultPlan {
+        seed: 1,
+        ..FaultPlan::none()
+    };
+    faults.controller.drop_probability = 0.3;
+    let r = run_on(ControllerKind::RiskAverse, "wet", "30 %", faults, 1, 45.0);
+    assert_eq!(r.verdict, Verdict::Completed, "{r:?}");
+    assert!(r.min_margin_m > 0.0 && r.max_abs_beta_rad < 0.35, "{r:?}");
+    // About 30 % of ≈ 690 ticks at 20 Hz were lost; a plan covers 96 m, so the actuator
+    // never ran out of plan.
+    let lost = r.faults.ticks_dropped as f64;
+    assert!((150.0..270.0).contains(&lost), "dropped {lost}");
     assert!(!r.faults.went_fallback, "{:?}", r.faults);
 }
 
