@@ -50,6 +50,10 @@ pub struct Args {
     /// see `controller::worker`).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// SQP iterations per tick (default: the controller's, 1 nominal, 3 risk-averse; 1 times
+    /// the paper's real-time iteration).
+    #[arg(long)]
+    pub sqp_iterations: Option<usize>,
     /// Shadow mode: write the states the shadow planner ticked on to this file, one tick a
     /// line (8 numbers), to replay them offline (`cargo bench -p controller --bench ra_tick`).
     #[arg(long)]
@@ -71,6 +75,8 @@ pub struct Report {
     pub samples: usize,
     /// Threads of the particle work (`--threads`).
     pub threads: usize,
+    /// SQP iterations per tick.
+    pub iterations_per_tick: usize,
     pub horizon: usize,
     pub rate_hz: f64,
     pub scenario: String,
@@ -95,6 +101,10 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
     spec.samples = args.samples;
     spec.backend = backend;
     spec.sqp.threads = args.threads;
+    if let Some(n) = args.sqp_iterations {
+        anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
+        spec.iterations_per_tick = n;
+    }
     let reference = lab.reference(spec.mpc.planning_margin_m)?;
     let scenario = Scenario::resolve(&args.scenario, world.track.lap_length())
         .context("loading the scenario")?;
@@ -117,6 +127,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         shadow: false,
         samples: planner.particles(),
         threads: spec.sqp.threads,
+        iterations_per_tick: spec.iterations_per_tick,
         horizon: spec.mpc.horizon,
         rate_hz: rate,
         scenario: args.scenario.clone(),
@@ -185,6 +196,7 @@ fn shadow(
         shadow: true,
         samples: particles,
         threads: spec.sqp.threads,
+        iterations_per_tick: spec.iterations_per_tick,
         horizon: spec.mpc.horizon,
         rate_hz: rate,
         scenario: args.scenario.clone(),
@@ -262,9 +274,10 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
         reports.iter().map(|r| (r.samples as f64, f(r))).collect()
     };
     let chart = LineChart::new(format!(
-        "risk-averse MPC tick against M (N = {}, {}, shadow mode, {} thread(s))",
+        "risk-averse MPC tick against M (N = {}, {}, {} SQP iteration(s), shadow mode, {} thread(s))",
         reports.first().map_or(0, |r| r.horizon),
         reports.first().map_or("", |r| r.backend.as_str()),
+        reports.first().map_or(0, |r| r.iterations_per_tick),
         args.threads
     ))
     .x_axis("particles M", "-")
@@ -293,11 +306,12 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{} MPC (M = {}, N = {}, {}, {} thread(s)) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
+        "{} MPC (M = {}, N = {}, {}, {} SQP iteration(s) a tick, {} thread(s)) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
         r.controller,
         r.samples,
         r.horizon,
         r.backend,
+        r.iterations_per_tick,
         r.threads,
         r.rate_hz,
         if r.shadow {

@@ -18,6 +18,9 @@ pub struct Args {
     /// Controllers (nominal, nominal-low-mu, risk-averse), comma-separated.
     #[arg(long, default_value = "nominal,risk-averse", value_delimiter = ',')]
     pub controller: Vec<String>,
+    /// Only the cases whose name contains this text (e.g. `dropped`, `killed`).
+    #[arg(long, value_name = "TEXT")]
+    pub case: Option<String>,
     /// Seed of the random drops and the garbage.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -38,7 +41,19 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         .map(ControllerConfig::paper)
         .collect();
     let scenarios = scenarios(&args.scenario, lab.world.track.lap_length())?;
-    let cases = fault_matrix::standard(args.seed);
+    let mut cases = fault_matrix::standard(args.seed);
+    if let Some(text) = &args.case {
+        cases.retain(|c| c.name.contains(text.as_str()));
+        anyhow::ensure!(
+            !cases.is_empty(),
+            "no case of the matrix has `{text}` in its name; they are: {}",
+            fault_matrix::standard(args.seed)
+                .iter()
+                .map(|c| c.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     let progress = |r: &CaseResult| {
         eprintln!(
             "{} {}: {}: {} ({:.1} s)",
