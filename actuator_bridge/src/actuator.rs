@@ -3,13 +3,15 @@
 use core::convert::Infallible;
 use core::fmt;
 
+use controller::lqr::GainSchedule;
 use model::vehicle::split_rear_torque;
 use shared_types::rt::Task;
 use shared_types::{
     ActuatorCommand, CONTROL_DIM, CommandMode, Header, MessageError, Plan, Source, StateValidity,
-    VehicleState, control_index,
+    VehicleState, control_index, plan_flags,
 };
 
+use crate::feedback;
 use crate::safe_stop::{SafeStop, StopPath, StopState};
 use crate::settings::{ActuatorSettings, SettingsError};
 
@@ -93,6 +95,7 @@ struct StateSnap {
     r: f64,
     beta: f64,
     omega_r: f64,
+    d_fz: f64,
 }
 
 /// Plans to actuator commands at 1 kHz (DESIGN.md §5).
@@ -159,6 +162,9 @@ pub struct Actuator {
     /// When the running fallback episode began to blend its steering from the plan's.
     blend_since_ns: Option<u64>,
     stats: ActuatorStats,
+    /// The gains `K(s)` of the plans' feedback law `u = ū(s) − K(s) (x − x̄(s))`, applied to
+    /// plans flagged [`plan_flags::FEEDBACK`].
+    feedback: Option<GainSchedule>,
 }
 
 impl Actuator {
@@ -193,7 +199,17 @@ impl Actuator {
             fallback_since_ns: None,
             blend_since_ns: None,
             stats: ActuatorStats::default(),
+            feedback: None,
         })
+    }
+
+    /// The gains `K(s)` with which plans flagged [`plan_flags::FEEDBACK`] are tracked:
+    /// between plans the car is driven back onto the plan's predicted states,
+    /// `u = ū(s) − K(s) (x − x̄(s))`, the law the risk-averse MPC assumes for its particles
+    /// (paper eq. 7). Without gains (`None`, the default) every plan's controls are applied
+    /// alone. See [`plan_feedback_gains`](crate::plan_feedback_gains) for the gains.
+    pub fn set_plan_feedback(&mut self, gains: Option<GainSchedule>) {
+        self.feedback = gains;
     }
 
     /// The settings.
@@ -295,7 +311,19 @@ impl Actuator {
         };
 
         let u = match mode {
-            CommandMode::Tracking | CommandMode::Stale => control_at(&self.plan, s),
+            CommandMode::Tracking | CommandMode::Stale => {
+                let mut u = control_at(&self.plan, s);
+                if self.plan.flags & plan_flags::FEEDBACK != 0
+                    && let (Some(gains), Some(st)) = (&self.feedback, &self.state)
+                {
+                    let x = [st.r, st.v, st.beta, st.omega_r, st.d_fz, st.e, st.d_phi];
+                    let du = feedback::correction(gains, &self.plan, s, &x);
+                    for (ui, dui) in u.iter_mut().zip(du) {
+                        *ui += dui;
+                    }
+                }
+                u
+            }
             CommandMode::Fallback => {
                 let u_plan = control_at(&self.plan, s);
                 let plan_end = self.plan.s0_m + (self.plan.nodes() - 1) as f64 * self.plan.ds_m;
@@ -415,6 +443,7 @@ impl Actuator {
             r: st.yaw_rate_radps,
             beta: st.sideslip_rad,
             omega_r: st.omega_r_radps,
+            d_fz: st.d_fz_n,
         });
     }
 

@@ -11,16 +11,19 @@
 //! controls there, splits and clamps them, and watches the plan's age: `Tracking` → `Stale`
 //! (still interpolating, flagged) → `Fallback` (the [`SafeStop`]: engine off, braking inside
 //! the friction circle and in time for the curves ahead, steering along the reference path,
-//! blended from the last plan's), and `NoPlan` before the first plan. It implements
+//! blended from the last plan's), and `NoPlan` before the first plan. Plans that ask for it
+//! are tracked with their feedback law ([`feedback`]). It implements
 //! [`shared_types::rt::Task`]; nothing in `step` or `set_plan` allocates. See [`Actuator`] for
 //! the policies and [`ActuatorSettings`] for the thresholds and their defaults.
 
 mod actuator;
+pub mod feedback;
 pub mod process;
 mod safe_stop;
 mod settings;
 
 pub use actuator::{Actuator, ActuatorStats, PlanReject, Tick, control_at};
+pub use feedback::plan_feedback_gains;
 pub use safe_stop::{
     BUILTIN_MARGIN_M, SafeStop, SafeStopSettings, StopPath, StopPathError, StopPathFileError,
     StopState, StopStep,

@@ -193,8 +193,16 @@ fn run(args: Args) -> Result<(), String> {
     let stop_path =
         StopPath::from_reference_file(&reference, "the reference file", BUILTIN_MARGIN_M)
             .map_err(|e| e.to_string())?;
-    let actuator = Actuator::with_path(settings, &stop_path)
+    let mut actuator = Actuator::with_path(settings, &stop_path)
         .map_err(|e| format!("{file_name}: actuator settings: {e}"))?;
+    // The gains of the plans' feedback law, for plans that ask for it (the risk-averse MPC's).
+    let lap = reference
+        .reference("the reference file", BUILTIN_MARGIN_M)
+        .map_err(|e| e.to_string())?;
+    let gains =
+        actuator_bridge::plan_feedback_gains(&vehicle.chassis, &lap, &TireSets::builtin().nominal)
+            .map_err(|e| format!("the plans' feedback gains: {e}"))?;
+    actuator.set_plan_feedback(Some(gains));
 
     if args.common.check_config {
         rt_process::startup::print_checked(NAME, &file_name, &common);

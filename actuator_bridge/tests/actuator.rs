@@ -485,3 +485,75 @@ fn fallback_commands_are_valid_whatever_valid_state_it_is_fed() {
         assert_eq!(out.tau_engine_nm, 0.0, "{x}");
     }
 }
+
+/// The plans' feedback gains for the shipped car on the shipped racing line.
+fn feedback_gains() -> controller::lqr::GainSchedule {
+    let file = controller::reference::ReferenceFile::builtin();
+    let reference = file.reference("builtin", 0.5).unwrap();
+    let vehicle = VehicleConfig::builtin();
+    actuator_bridge::plan_feedback_gains(
+        &vehicle.chassis,
+        &reference,
+        &model::TireSets::builtin().nominal,
+    )
+    .unwrap()
+}
+
+#[test]
+fn flagged_plans_are_tracked_with_their_feedback_law_and_others_are_not() {
+    use actuator_bridge::feedback::{correction, state_at};
+    use shared_types::{plan_flags, state_index as sx};
+    let gains = feedback_gains();
+    let t = 10_000 * MS;
+    let mut p = plan(1, t, 100.0, 3.0, 33, ramp);
+    for k in 0..33 {
+        p.states[k][sx::OMEGA_R_RADPS] = 25.0 / 0.36;
+        p.states[k][sx::E_M] = 0.3;
+    }
+    // On the plan's states the law adds nothing; off them it adds −K(s) (x − x̄(s)).
+    let on = [0.0, 25.0, 0.0, 25.0 / 0.36, 0.0, 0.3, 0.0];
+    assert!(
+        correction(&gains, &p, 100.5, &on)
+            .iter()
+            .all(|d| d.abs() < 1e-9)
+    );
+    let off = [0.0, 25.0, 0.0, 25.0 / 0.36, 0.0, 1.3, 0.0];
+    let du = correction(&gains, &p, 100.5, &off);
+    let k = gains.gain_at(100.5);
+    for (i, d) in du.iter().enumerate() {
+        assert!(close(*d, -k[(i, 5)]), "control {i}: {d} vs {}", -k[(i, 5)]);
+    }
+    assert!(du[control_index::DELTA_RAD].abs() > 1e-3, "{du:?}");
+    assert_eq!(state_at(&p, 101.0)[sx::E_M], 0.3);
+
+    // Through the actuator: a flagged plan 1 m off its line steers back, an unflagged one
+    // applies its controls alone, and without gains a flag changes nothing.
+    let off_line = state(1, t, 100.5, 25.0, 1.3, 0.0);
+    let mut out = ActuatorCommand::default();
+    let mut commanded = |flags: u8, with_gains: bool| {
+        let mut act = actuator();
+        if with_gains {
+            act.set_plan_feedback(Some(gains.clone()));
+        }
+        let mut p = p;
+        p.flags = flags;
+        act.set_plan(&p, t).unwrap();
+        act.step(t + MS, Some(&off_line), &mut out);
+        (out.delta_rad, control_at(&p, out.s_m))
+    };
+    let (delta, u) = commanded(plan_flags::FEEDBACK, true);
+    let k = gains.gain_at(100.5 + 25.0 * 0.001);
+    assert!(
+        (delta - (u[0] - k[(0, 5)])).abs() < 1e-9,
+        "{delta} vs {}",
+        u[0] - k[(0, 5)]
+    );
+    let (delta, u) = commanded(0, true);
+    assert_eq!(delta, u[0]);
+    let (delta, u) = commanded(plan_flags::FEEDBACK, false);
+    assert_eq!(delta, u[0]);
+    // A flag bit nobody defined makes the plan invalid.
+    let mut bad = p;
+    bad.flags = 0b10;
+    assert!(bad.validate().is_err());
+}

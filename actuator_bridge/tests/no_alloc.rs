@@ -19,6 +19,17 @@ fn allocations() -> u64 {
 #[test]
 fn step_and_set_plan_do_not_allocate() {
     let mut act = Actuator::new(ActuatorSettings::default()).unwrap();
+    // Half of the plans are tracked with their feedback law.
+    let reference = controller::reference::ReferenceFile::builtin()
+        .reference("builtin", 0.5)
+        .unwrap();
+    let gains = actuator_bridge::plan_feedback_gains(
+        &model::VehicleConfig::builtin().chassis,
+        &reference,
+        &model::TireSets::builtin().nominal,
+    )
+    .unwrap();
+    act.set_plan_feedback(Some(gains));
     let n = 6000u64;
     let v = 25.0;
     // Inputs prepared before counting. Plans every 50 ms, except during an outage from 2 s to
@@ -30,6 +41,9 @@ fn step_and_set_plan_do_not_allocate() {
             let mut p = plan(j + 1, t, v * t as f64 * 1e-9, 3.0, 33, ramp);
             if j % 5 == 4 {
                 p.controls[3][1] = f64::NAN;
+            }
+            if j % 2 == 0 {
+                p.flags = shared_types::plan_flags::FEEDBACK;
             }
             (t + 10 * MS, p)
         })

@@ -340,6 +340,14 @@ pub fn run_with_faults(
         &stop_path,
     )
     .map_err(RunError::Actuator)?;
+    // Plans flagged for it are tracked with their feedback law, as the actuator process does.
+    let gains = actuator_bridge::plan_feedback_gains(
+        &world.vehicle.chassis,
+        &world.reference,
+        &world.nominal,
+    )
+    .map_err(|_| RunError::Spec("the reference has no LQR gains for the plans' feedback"))?;
+    actuator.set_plan_feedback(Some(gains));
     let start = world.initial_state(spec.start_s_m, spec.initial_speed_offset_mps);
     let mut start_state = VehicleState::default();
     estimator
@@ -632,7 +640,8 @@ fn blank_plan() -> shared_types::Plan {
         lap: 0,
         qp_iterations: 0,
         status: 0,
-        reserved: [0; 3],
+        flags: 0,
+        reserved: [0; 2],
         controls: [[0.0; 3]; shared_types::N_NODES_MAX],
         states: [[0.0; 8]; shared_types::N_NODES_MAX],
     }

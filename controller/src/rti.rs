@@ -67,6 +67,8 @@ pub struct Plan {
     pub times: StageTimes,
     /// Whole tick [ns].
     pub tick_ns: u64,
+    /// Whether the plan is to be tracked with its feedback law (`shared_types::plan_flags`).
+    pub feedback: bool,
 }
 
 impl Plan {
@@ -85,6 +87,7 @@ impl Plan {
             particles_lost: 0,
             times: StageTimes::default(),
             tick_ns: 0,
+            feedback: false,
         }
     }
 
@@ -177,6 +180,11 @@ impl<B: QpBackend> Rti<B> {
     /// SQP iterations per tick (at least 1; more stop early at convergence or a failed QP).
     pub fn set_iterations_per_tick(&mut self, n: usize) {
         self.iterations_per_tick = n.max(1);
+    }
+
+    /// Mark every plan as one to track with its feedback law (`shared_types::plan_flags`).
+    pub fn set_plan_feedback(&mut self, on: bool) {
+        self.plan.feedback = on;
     }
 
     /// Forget the warm start; the next tick starts from the reference.

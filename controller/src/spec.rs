@@ -114,6 +114,9 @@ pub struct ControllerSpec {
     pub backend: BackendKind,
     /// SQP iterations per tick (1: the paper's real-time iteration).
     pub iterations_per_tick: usize,
+    /// Whether the plans ask the actuator to track them with their feedback law
+    /// (`shared_types::plan_flags::FEEDBACK`).
+    pub plan_feedback: bool,
 }
 
 /// The risk-averse MPC's sideslip weight `Q_β` [1/rad²] (the nominal MPC keeps
@@ -134,9 +137,10 @@ pub const RISK_AVERSE_ITERATIONS_PER_TICK: usize = 3;
 
 impl ControllerSpec {
     /// The controller `kind` with its default settings: the paper's, and for the risk-averse
-    /// MPC the three changes with which it reproduces the paper's result in closed loop
+    /// MPC the changes with which it reproduces the paper's result in closed loop
     /// ([`RISK_AVERSE_Q_BETA`], [`RISK_AVERSE_WHEEL_SPEED_GAIN_MIN`],
-    /// [`RISK_AVERSE_ITERATIONS_PER_TICK`]).
+    /// [`RISK_AVERSE_ITERATIONS_PER_TICK`]) and plans tracked with their feedback law
+    /// ([`ControllerSpec::plan_feedback`]).
     pub fn new(kind: ControllerKind) -> Self {
         let paper = Self::paper(kind);
         match kind {
@@ -146,6 +150,7 @@ impl ControllerSpec {
                 spec.mpc.weights.q[model::vehicle::ix::BETA] = RISK_AVERSE_Q_BETA;
                 spec.lqr.wheel_speed_gain_min = RISK_AVERSE_WHEEL_SPEED_GAIN_MIN;
                 spec.iterations_per_tick = RISK_AVERSE_ITERATIONS_PER_TICK;
+                spec.plan_feedback = true;
                 spec
             }
         }
@@ -162,6 +167,7 @@ impl ControllerSpec {
             sqp: SqpSettings::default(),
             backend: BackendKind::default(),
             iterations_per_tick: 1,
+            plan_feedback: false,
         }
     }
 
@@ -248,6 +254,7 @@ fn build_with<B: QpBackend + 'static>(
     )?;
     let mut rti: Rti<B> = Rti::new(ocp, reference.clone(), backend, spec.sqp)?;
     rti.set_iterations_per_tick(spec.iterations_per_tick);
+    rti.set_plan_feedback(spec.plan_feedback);
     if thetas.len() == 1 {
         return Ok(Box::new(rti));
     }

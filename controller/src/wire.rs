@@ -57,7 +57,12 @@ pub fn write_plan(
     out.lap = lap;
     out.qp_iterations = plan.qp_iterations;
     out.status = status as u8;
-    out.reserved = [0; 3];
+    out.flags = if plan.feedback {
+        shared_types::plan_flags::FEEDBACK
+    } else {
+        0
+    };
+    out.reserved = [0; 2];
     for k in 0..N_NODES_MAX {
         out.controls[k] = if k < n { plan.u[k] } else { [0.0; 3] };
         out.states[k] = if k < n { plan.x[k] } else { [0.0; 8] };

@@ -103,7 +103,8 @@ pub use header::{Header, Source};
 pub use health::{Health, HealthState};
 pub use ins::{InsSample, InsValid};
 pub use plan::{
-    CONTROL_DIM, N_MAX, N_NODES_MAX, Plan, PlanStatus, STATE_DIM, control_index, state_index,
+    CONTROL_DIM, N_MAX, N_NODES_MAX, Plan, PlanStatus, STATE_DIM, control_index, plan_flags,
+    state_index,
 };
 pub use services::{
     DEFAULT_SERVICE_PREFIX, ServiceKind, ServiceLimits, ServiceNames, ServiceNamesError,

@@ -31,6 +31,16 @@ pub mod control_index {
     pub const TAU_BRAKE_F_NM: usize = 2;
 }
 
+/// Bits of [`Plan::flags`].
+pub mod plan_flags {
+    /// Track the plan with its feedback law `u = ū(s) − K(s) (x − x̄(s))` between plans: the
+    /// risk-averse MPC plans its particles under that law (paper eq. 7), so the car should
+    /// run it too. Without the bit, the actuator applies the plan's controls alone.
+    pub const FEEDBACK: u8 = 1;
+    /// Every bit defined; a plan with any other bit set is invalid.
+    pub const KNOWN: u8 = FEEDBACK;
+}
+
 /// Indices into a row of [`Plan::states`]: the model's state in path progress
 /// `(r, v, beta, omega_r, dFz, e, dphi, t)`. Node `k` sits at `s = s0_m + k * ds_m`; the 8th
 /// entry is the predicted time at that node, relative to node 0 (so `states[0][T_S]` is 0).
@@ -126,8 +136,10 @@ pub struct Plan {
     pub qp_iterations: u32,
     /// Raw [`PlanStatus`]; read it with [`Plan::status`].
     pub status: u8,
+    /// How to track the plan: a set of [`plan_flags`] bits.
+    pub flags: u8,
     /// Explicit padding; zero.
-    pub reserved: [u8; 3],
+    pub reserved: [u8; 2],
     /// Controls per node, see [`control_index`] for the column order.
     pub controls: [[f64; CONTROL_DIM]; N_NODES_MAX],
     /// Predicted nominal states per node, see [`state_index`] for the column order.
@@ -150,7 +162,8 @@ impl Default for Plan {
             lap: 0,
             qp_iterations: 0,
             status: 0,
-            reserved: [0; 3],
+            flags: 0,
+            reserved: [0; 2],
             controls: [[0.0; CONTROL_DIM]; N_NODES_MAX],
             states: [[0.0; STATE_DIM]; N_NODES_MAX],
         }
@@ -193,7 +206,7 @@ impl Plan {
     }
 
     /// See [`Message::validate`]: header, `n_nodes` in `2..=N_NODES_MAX`, finite `s0_m`,
-    /// finite `ds_m > 0`, a known status byte, zero reserved bytes, and in every used row
+    /// finite `ds_m > 0`, a known status byte, known flag bits, zero reserved bytes, and in every used row
     /// finite controls and states with `tau_brake_f <= 0`.
     ///
     /// # Errors
@@ -210,6 +223,9 @@ impl Plan {
             return Err(MessageError::OutOfRange { field: "ds_m" });
         }
         self.status()?;
+        if self.flags & !plan_flags::KNOWN != 0 {
+            return Err(MessageError::OutOfRange { field: "flags" });
+        }
         check_reserved("reserved", &self.reserved)?;
         for u in self.used_controls() {
             if !u.iter().all(|v| v.is_finite()) {

@@ -200,6 +200,8 @@ pub struct ControllerInfo {
     /// Least rear-wheel-speed gain of the particles' feedback [N m per rad/s] (risk-averse
     /// only; 0: the LQR's own).
     pub wheel_speed_gain_min: Option<f64>,
+    /// Whether the plans were tracked with their feedback law.
+    pub plan_feedback: bool,
     pub backend: String,
 }
 
@@ -221,6 +223,7 @@ impl ControllerInfo {
             iterations_per_tick: c.spec.iterations_per_tick,
             q_beta: c.spec.mpc.weights.q[model::vehicle::ix::BETA],
             wheel_speed_gain_min: risk_averse.then_some(c.spec.lqr.wheel_speed_gain_min),
+            plan_feedback: c.spec.plan_feedback,
             backend: match c.spec.backend {
                 BackendKind::CondensedIpm => "condensed-ipm",
                 BackendKind::Clarabel => "clarabel",
