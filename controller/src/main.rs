@@ -3,10 +3,12 @@
 //! (DESIGN.md §5, docs/stack.md).
 //!
 //! ```sh
-//! controller [--controller nominal|nominal-low-mu|risk-averse] [--config FILE] ...
+//! controller [--controller nominal|nominal-low-mu|risk-averse] [--config FILE] [--faults FILE] ...
 //! ```
 //!
-//! Runs until SIGINT or SIGTERM, then writes its latency report.
+//! Runs until SIGINT or SIGTERM, then writes its latency report. With `--faults FILE` (a
+//! `faults::FaultPlan`) it injects the plan's controller part into its own ticks
+//! (docs/faults.md, "Faults inside the processes").
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -16,6 +18,7 @@ use clap::Parser;
 use controller::process::{ControllerProcess, ControllerTiming, METRICS};
 use controller::reference::ReferenceFile;
 use controller::spec::{self, BackendKind, ControllerKind, ControllerSpec};
+use faults::{FaultPlan, Injector};
 use latency::Histograms;
 use model::{TireSets, VehicleConfig};
 use rt_process::driver::DriveSettings;
@@ -56,6 +59,10 @@ struct Args {
     /// Vehicle TOML file; default: the built-in config/vehicle.toml.
     #[arg(long, value_name = "FILE")]
     vehicle: Option<PathBuf>,
+    /// Fault plan (TOML, docs/faults.md) whose `controller` part this process injects into
+    /// its ticks; overrides `[controller] faults`.
+    #[arg(long, value_name = "FILE")]
+    faults: Option<PathBuf>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -82,6 +89,8 @@ struct ControllerTable {
     prime_iterations: usize,
     #[serde(default = "default_wake_timeout_ms")]
     wake_timeout_ms: u64,
+    #[serde(default)]
+    faults: Option<PathBuf>,
 }
 
 fn default_kind() -> String {
@@ -105,6 +114,7 @@ impl Default for ControllerTable {
             backend: default_backend(),
             prime_iterations: default_prime(),
             wake_timeout_ms: default_wake_timeout_ms(),
+            faults: None,
         }
     }
 }
@@ -175,9 +185,30 @@ fn run(args: Args) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let planner = spec::build(&spec, &vehicle, &tires, &reference)
         .map_err(|e| format!("building the {kind} controller: {e}"))?;
+    let fault_file = args.faults.as_ref().or(table.faults.as_ref());
+    let injector = match fault_file {
+        Some(path) => {
+            let plan = FaultPlan::load(path).map_err(|e| e.to_string())?;
+            let injector = Injector::new(&plan.controller_part(), reference.lap_m())
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            Some((path, injector))
+        }
+        None => None,
+    };
 
     if args.common.check_config {
         rt_process::startup::print_checked(NAME, &file_name, &common);
+        if let Some((path, injector)) = &injector {
+            println!(
+                "{NAME}: fault plan {} is usable ({})",
+                path.display(),
+                if injector.is_active() {
+                    "controller faults"
+                } else {
+                    "no controller faults"
+                }
+            );
+        }
         return Ok(());
     }
     let hist = Arc::new(Histograms::new(METRICS));
@@ -198,6 +229,15 @@ fn run(args: Args) -> Result<(), String> {
     let mut process =
         ControllerProcess::new(&node, &common.services, planner, timing, Arc::clone(&hist))
             .map_err(|e| e.to_string())?;
+    if let Some((path, injector)) = injector {
+        if injector.is_active() {
+            eprintln!(
+                "{NAME}: injecting the controller faults of {}",
+                path.display()
+            );
+        }
+        process = process.with_faults(injector);
+    }
     eprintln!(
         "{NAME}: {kind} at {rate} Hz ({}), waiting for states on {}",
         backend_name(backend),
@@ -217,10 +257,18 @@ fn run(args: Args) -> Result<(), String> {
         silent_peer: &silent_peer,
     };
     let end = rt_process::finish::drive_counted(&mut process, &settings, &GLOBAL.0, || {});
+    let faults = process.fault_stats();
+    if let Some(f) = &faults {
+        eprintln!(
+            "{NAME}: faults: {} ticks dropped, {} busy, {} stalls ({:.1} ms), {} restarts",
+            f.ticks_dropped, f.ticks_busy, f.stalls, f.stalled_ms, f.restarts
+        );
+    }
     let extra = serde_json::json!({
         "controller": kind.name(),
         "rate_hz": rate,
         "stats": process.stats(),
+        "faults": faults,
         "steady_state": end.steady_json(),
         "failure": end.failure.as_ref().map(ToString::to_string),
     });

@@ -10,9 +10,18 @@
 //! iterations) before the first tick, as the lock-step runner does before its clock starts.
 //! Ticks run on an absolute schedule (`next += period`), each on the newest state at or after
 //! its time, so the mean rate is the configured one.
+//!
+//! With a fault plan ([`ControllerProcess::with_faults`], the controller's part of a
+//! `faults::FaultPlan`) each due tick asks the [`Injector`] first, on the clock of the time
+//! since the first state: a dropped tick (every k-th, random, a burst, a kill) computes and
+//! publishes nothing; a stalled tick computes, then really sleeps `delay_ms` before it
+//! publishes, so the actuator sees a late plan; a restart after a kill resets the planner
+//! and primes it cold on the state at hand.
 
 use core::time::Duration;
 use std::sync::Arc;
+
+use faults::{FaultReport, Injector, TickFate};
 
 use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
@@ -76,6 +85,25 @@ pub struct ControllerLoopStats {
     pub published: u64,
     /// "Notifier dead" events: the estimator's node died and was cleaned up.
     pub dead_publisher_events: u64,
+    /// Tick periods that passed with no valid state newer than the last tick's (held: no
+    /// tick, the plan in force ages).
+    pub ticks_held: u64,
+}
+
+/// What the fault plan did in this process (the report's `faults`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ControllerFaultStats {
+    /// Due ticks the injector dropped (every k-th, random, bursts, the kill).
+    pub ticks_dropped: u64,
+    /// Tick periods that passed while a stalled tick slept.
+    pub ticks_busy: u64,
+    /// Cold restarts after a kill.
+    pub restarts: u32,
+    /// Stalled ticks, and their total extra delay as slept [ms].
+    pub stalls: u64,
+    pub stalled_ms: f64,
+    /// When the first fault began [s since the first state].
+    pub fault_start_s: Option<f64>,
 }
 
 /// Timing of the controller loop.
@@ -113,6 +141,13 @@ pub struct ControllerProcess {
     health: HealthReporter,
     max_step_ns: u64,
     last_fresh: bool,
+    /// Held tick periods already counted since the last tick.
+    held_slots: u64,
+    /// The fault plan's injector, if any, and its clock's zero (the first state) [ns].
+    faults: Option<Injector>,
+    clock0_ns: u64,
+    stalls: u64,
+    stalled_ns: u64,
 }
 
 impl ControllerProcess {
@@ -186,6 +221,33 @@ impl ControllerProcess {
             health,
             max_step_ns: 0,
             last_fresh: false,
+            held_slots: 0,
+            faults: None,
+            clock0_ns: 0,
+            stalls: 0,
+            stalled_ns: 0,
+        })
+    }
+
+    /// Injects `faults` (only its controller part acts here: an injector of a whole plan
+    /// would never see an INS sample) from the first state on; an inactive injector is
+    /// ignored.
+    #[must_use]
+    pub fn with_faults(mut self, faults: Injector) -> Self {
+        self.faults = faults.is_active().then_some(faults);
+        self
+    }
+
+    /// What the fault plan did, if one is active.
+    pub fn fault_stats(&self) -> Option<ControllerFaultStats> {
+        let r: &FaultReport = &self.faults.as_ref()?.report;
+        Some(ControllerFaultStats {
+            ticks_dropped: r.ticks_dropped,
+            ticks_busy: r.ticks_busy,
+            restarts: r.restarts,
+            stalls: self.stalls,
+            stalled_ms: self.stalled_ns as f64 * 1e-6,
+            fault_start_s: r.fault_start_s,
         })
     }
 
@@ -287,13 +349,40 @@ impl ControllerProcess {
                 .prime(&state.to_array(), self.timing.prime_iterations);
             self.primed = true;
             self.next_tick_ns = now_ns();
+            self.clock0_ns = now;
             return Ok(false);
         }
-        if now < self.next_tick_ns || state.header.seq == self.ticked_seq {
+        if let Some(faults) = &mut self.faults {
+            faults.observe(now.saturating_sub(self.clock0_ns), state.s_m);
+        }
+        if now < self.next_tick_ns {
+            return Ok(false);
+        }
+        let period = self.timing.period_ns;
+        if state.header.seq == self.ticked_seq {
+            // Due, but nothing new and valid to plan from: held, counted once per period.
+            let overdue = (now - self.next_tick_ns) / period + 1;
+            self.stats.ticks_held += overdue.saturating_sub(self.held_slots);
+            self.held_slots = self.held_slots.max(overdue);
             return Ok(false);
         }
         while self.next_tick_ns <= now {
-            self.next_tick_ns += self.timing.period_ns;
+            self.next_tick_ns += period;
+        }
+        self.held_slots = 0;
+        let mut stall_ns = 0;
+        if let Some(faults) = &mut self.faults {
+            match faults.tick(now.saturating_sub(self.clock0_ns)) {
+                TickFate::Run { extra_ns } => stall_ns = extra_ns,
+                TickFate::Restart => {
+                    // Cold: the warm start is forgotten, primed again on this state.
+                    self.planner.reset();
+                    self.planner
+                        .prime(&state.to_array(), self.timing.prime_iterations);
+                }
+                // The tick's slot is lost; the next one is due a period on.
+                TickFate::Drop | TickFate::Busy => return Ok(false),
+            }
         }
         self.hist
             .record(self.ids[4], now.saturating_sub(state.ins_stamp_ns));
@@ -315,6 +404,19 @@ impl ControllerProcess {
         } else if self.fresh_from.1 == 0 {
             // No fresh plan yet: nothing trustworthy to publish.
             return Ok(false);
+        }
+        if stall_ns > 0 {
+            // The plan is computed but held back; the periods that pass meanwhile are busy.
+            let start = now_ns();
+            let end = stall(stall_ns);
+            self.stalls += 1;
+            self.stalled_ns += end - start;
+            if let Some(faults) = &mut self.faults {
+                while self.next_tick_ns <= end {
+                    self.next_tick_ns += period;
+                    faults.report.ticks_busy += 1;
+                }
+            }
         }
         let _span = tracing::info_span!("publish").entered();
         let lap = (state.s_m / self.timing.lap_m)
@@ -340,6 +442,22 @@ impl ControllerProcess {
         self.stats.published += 1;
         Ok(true)
     }
+}
+
+/// A stalled tick's hold-back: `extra_ns` [ns] slept, the last millisecond spun, so that the
+/// delay is what was asked for. Returns when it ended [ns].
+fn stall(extra_ns: u64) -> u64 {
+    let until = now_ns().saturating_add(extra_ns);
+    let coarse = extra_ns.saturating_sub(1_000_000);
+    if coarse > 0 {
+        std::thread::sleep(Duration::from_nanos(coarse));
+    }
+    let mut now = now_ns();
+    while now < until {
+        core::hint::spin_loop();
+        now = now_ns();
+    }
+    now
 }
 
 impl rt_process::driver::ProcessLoop for ControllerProcess {

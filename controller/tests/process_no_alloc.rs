@@ -3,7 +3,8 @@
 //! nothing of its own over a thousand steady-state ticks; the only allocations are
 //! iceoryx2's, exactly `IPC_ALLOCATIONS_PER_LOAN` per published plan. A harness on another
 //! node plays the estimator (states along the racing line, notified) and the actuator (drains
-//! the plans); its allocations are not counted.
+//! the plans); its allocations are not counted. With a fault plan active (drops, a burst, a
+//! stall, a kill and a cold restart) the loop allocates no more.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -11,6 +12,7 @@ use std::time::Duration;
 use controller::process::{ControllerProcess, ControllerTiming, METRICS};
 use controller::reference::ReferenceFile;
 use controller::spec::{self, ControllerKind, ControllerSpec};
+use faults::{At, Burst, FaultPlan, Injector, Kill, Stall};
 use latency::{Histograms, SpanLatencyLayer};
 use model::{TireSets, VehicleConfig};
 use rt_process::ipc;
@@ -21,11 +23,23 @@ use tracing_subscriber::layer::SubscriberExt;
 #[global_allocator]
 static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
-#[test]
-fn controller_loop_allocates_only_iceoryx2_loans() {
+/// What a run of the loop under test counted after its warm-up.
+struct Counted {
+    allocations: u64,
+    published: u64,
+    received: u64,
+    health: u64,
+}
+
+/// `n` states along the racing line from s = 300 m, 0.01 s apart in `s`, each published,
+/// notified and followed by one `iterate` (a tick: the period is 1 ns); the allocations of
+/// the iterations after the first `warm` are counted. With a fault plan the harness paces
+/// the states 2 ms apart, so that the plan's windows (wall time) pass.
+fn drive(name: &str, faults: Option<FaultPlan>, n: u64, warm: u64) -> (ControllerProcess, Counted) {
+    let pace = faults.as_ref().map(|_| Duration::from_millis(2));
     let config = ipc::config("ramp_test_").unwrap();
     let names =
-        ServiceNames::with_prefix(&format!("ramp-test/{}/ctl-alloc", std::process::id())).unwrap();
+        ServiceNames::with_prefix(&format!("ramp-test/{}/{name}", std::process::id())).unwrap();
     let (node, _) = ipc::create_node("ctl_under_test", &config).unwrap();
     let (harness, _) = ipc::create_node("ctl_harness", &config).unwrap();
     let spec = ControllerSpec::new(ControllerKind::Nominal);
@@ -49,6 +63,9 @@ fn controller_loop_allocates_only_iceoryx2_loans() {
     };
     let mut process =
         ControllerProcess::new(&node, &names, planner, timing, Arc::clone(&hist)).unwrap();
+    if let Some(plan) = &faults {
+        process = process.with_faults(Injector::new(plan, reference.lap_m()).unwrap());
+    }
     let state_pub = names
         .open_or_create::<VehicleState, _>(&harness)
         .unwrap()
@@ -69,11 +86,14 @@ fn controller_loop_allocates_only_iceoryx2_loans() {
         .unwrap();
 
     let subscriber = tracing_subscriber::registry().with(SpanLatencyLayer::new(Arc::clone(&hist)));
-    tracing::subscriber::with_default(subscriber, || {
-        let n = 1100u64;
-        let warm = 100;
+    let counted = tracing::subscriber::with_default(subscriber, || {
         let mut s = 300.0;
-        let (mut allocations, mut published, mut received, mut health) = (0, 0, 0, 0);
+        let mut c = Counted {
+            allocations: 0,
+            published: 0,
+            received: 0,
+            health: 0,
+        };
         for k in 0..n {
             let mut x = reference.at(s).x;
             x[7] = s;
@@ -87,34 +107,94 @@ fn controller_loop_allocates_only_iceoryx2_loans() {
             };
             state.set_from_array(&x);
             s += x[1] * 0.01;
+            if let Some(p) = pace {
+                std::thread::sleep(p);
+            }
             ipc::publish(&state_pub, &state).unwrap();
             notify.notify().unwrap();
             let h = process.health_published();
             let (sent, a) = alloc_counter::count(|| process.iterate().unwrap());
             if k >= warm {
-                allocations += a as u64;
-                published += u64::from(sent);
-                health += process.health_published() - h;
+                c.allocations += a as u64;
+                c.published += u64::from(sent);
+                c.health += process.health_published() - h;
             }
-            received += ipc::receive_all(&plan_sub, |p: Plan| {
+            c.received += ipc::receive_all(&plan_sub, |p: Plan| {
                 assert_eq!(p.validate(), Ok(()));
             })
-            .unwrap();
+            .unwrap() as u64;
         }
-        assert!(process.primed());
-        assert_eq!(published, n - warm, "a plan per state after warm-up");
-        assert_eq!(
-            received as u64,
-            n - 1,
-            "the first state primes, every other ticks"
-        );
-        assert_eq!(
-            allocations,
-            (published + health) * IPC_ALLOCATIONS_PER_LOAN,
-            "allocations in {published} steady-state ticks ({health} health reports)"
-        );
-        assert!(health >= 1, "health reports at 10 Hz over the ticks");
-        assert_eq!(process.stats().fresh, n - 1);
+        c
     });
-    assert_eq!(hist.count(hist.id("tick").unwrap()), 1099);
+    assert_eq!(
+        hist.count(hist.id("tick").unwrap()),
+        process.stats().ticks,
+        "a span per tick"
+    );
+    (process, counted)
+}
+
+#[test]
+fn controller_loop_allocates_only_iceoryx2_loans() {
+    let (n, warm) = (1100, 100);
+    let (process, c) = drive("ctl-alloc", None, n, warm);
+    assert!(process.primed());
+    assert_eq!(c.published, n - warm, "a plan per state after warm-up");
+    assert_eq!(
+        c.received,
+        n - 1,
+        "the first state primes, every other ticks"
+    );
+    assert_eq!(
+        c.allocations,
+        (c.published + c.health) * IPC_ALLOCATIONS_PER_LOAN,
+        "allocations in {} steady-state ticks ({} health reports)",
+        c.published,
+        c.health
+    );
+    assert!(c.health >= 1, "health reports at 10 Hz over the ticks");
+    assert_eq!(process.stats().fresh, n - 1);
+    assert_eq!(process.stats().ticks, 1099);
+    assert_eq!(process.fault_stats(), None);
+}
+
+#[test]
+fn controller_loop_with_faults_allocates_only_iceoryx2_loans() {
+    // The states advance ≈ 0.3 m each: s = 300 m to ≈ 630 m; the windows start by position.
+    let at = |s_m| At {
+        t_s: None,
+        s_m: Some(s_m),
+    };
+    let mut plan = FaultPlan {
+        seed: 5,
+        ..FaultPlan::none()
+    };
+    plan.controller.drop_every = 7;
+    plan.controller.drop_probability = 0.1;
+    plan.controller.bursts.push(Burst {
+        at: at(400.0),
+        duration_s: 0.05,
+    });
+    plan.controller.stalls.push(Stall {
+        at: at(450.0),
+        delay_ms: 5.0,
+    });
+    plan.controller.kill = Some(Kill {
+        at: at(500.0),
+        restart_after_s: Some(0.1),
+    });
+    let (n, warm) = (1100, 100);
+    let (process, c) = drive("ctl-alloc-faults", Some(plan), n, warm);
+    let f = process.fault_stats().expect("faults active");
+    assert!(f.ticks_dropped > 150, "{f:?}");
+    assert_eq!((f.stalls, f.restarts), (1, 1), "{f:?}");
+    assert!(f.stalled_ms >= 5.0, "{f:?}");
+    assert!(c.published < n - warm - 150, "{}", c.published);
+    assert_eq!(
+        c.allocations,
+        (c.published + c.health) * IPC_ALLOCATIONS_PER_LOAN,
+        "allocations in {} steady-state ticks ({} health reports), faults {f:?}",
+        c.published,
+        c.health
+    );
 }

@@ -24,6 +24,7 @@ pub mod report;
 
 pub use injector::{Injector, InsFate, TickFate};
 pub use plan::{
-    At, Burst, ControllerFaults, FaultError, FaultPlan, InsFault, InsFaultKind, Kill, Stall,
+    At, Burst, ControllerFaults, FaultError, FaultPlan, InsFault, InsFaultKind, Kill, LoadError,
+    Stall,
 };
 pub use report::FaultReport;

@@ -178,6 +178,27 @@ impl FaultError {
     }
 }
 
+/// A fault file that cannot be used: which file, and why.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum LoadError {
+    /// It cannot be read.
+    #[error("{path}: cannot read the fault plan: {problem}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        problem: String,
+    },
+    /// It is not a valid plan.
+    #[error("{path}: {error}")]
+    Plan {
+        /// The file.
+        path: String,
+        /// The first bad field.
+        error: FaultError,
+    },
+}
+
 fn non_negative(what: &str, field: &str, v: f64) -> Result<(), FaultError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
@@ -234,6 +255,22 @@ impl FaultPlan {
             toml::from_str(text).map_err(|e| FaultError::new("toml", e.to_string()))?;
         plan.validate()?;
         Ok(plan)
+    }
+
+    /// Read, parse and validate the TOML fault plan in `path` (a process's `--faults FILE`).
+    ///
+    /// # Errors
+    ///
+    /// The file that cannot be read, or the file and its first bad field.
+    pub fn load(path: &std::path::Path) -> Result<Self, LoadError> {
+        let text = std::fs::read_to_string(path).map_err(|e| LoadError::Read {
+            path: path.display().to_string(),
+            problem: e.to_string(),
+        })?;
+        Self::from_toml(&text).map_err(|e| LoadError::Plan {
+            path: path.display().to_string(),
+            error: e,
+        })
     }
 
     /// Checks every field: probabilities in `[0, 1]`, times, lengths and delays finite and
@@ -311,6 +348,27 @@ mod tests {
         assert!(p.validate().unwrap_err().problem.contains("t_s"));
         let e = FaultPlan::from_toml("[controller]\ndrop_probabilty = 0.3\n").unwrap_err();
         assert_eq!(e.what, "toml");
+    }
+
+    #[test]
+    fn a_bad_file_names_itself_and_the_field() {
+        let dir = std::env::temp_dir().join(format!("ramp-faults-load-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.toml");
+        std::fs::write(&path, "[controller]\ndrop_probability = 1.5\n").unwrap();
+        let e = FaultPlan::load(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("bad.toml") && e.contains("controller.drop_probability"),
+            "{e}"
+        );
+        let e = FaultPlan::load(&dir.join("missing.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("missing.toml") && e.contains("cannot read"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
