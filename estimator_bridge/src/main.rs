@@ -2,10 +2,12 @@
 //! event), estimates the path-relative state and publishes it (DESIGN.md §5, docs/stack.md).
 //!
 //! ```sh
-//! estimator_bridge [--config FILE] [--service-prefix P] [--report-dir DIR] ...
+//! estimator_bridge [--config FILE] [--faults FILE] [--service-prefix P] [--report-dir DIR] ...
 //! ```
 //!
-//! Runs until SIGINT or SIGTERM, then writes its latency report.
+//! Runs until SIGINT or SIGTERM, then writes its latency report. With `--faults FILE` (a
+//! `faults::FaultPlan`) it injects the plan's estimator part into the INS samples before the
+//! estimator (docs/faults.md, "Faults inside the processes").
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,6 +17,7 @@ use clap::Parser;
 use controller::reference::ReferenceFile;
 use estimator_bridge::process::{EstimatorProcess, METRICS};
 use estimator_bridge::{Estimator, EstimatorSettings};
+use faults::{FaultPlan, Injector};
 use latency::Histograms;
 use model::VehicleConfig;
 use rt_process::driver::DriveSettings;
@@ -46,6 +49,10 @@ struct Args {
     /// Vehicle TOML file; default: the built-in config/vehicle.toml.
     #[arg(long, value_name = "FILE")]
     vehicle: Option<PathBuf>,
+    /// Fault plan (TOML, docs/faults.md) whose `estimator` part this process injects into the
+    /// INS samples; overrides `[estimator] faults`.
+    #[arg(long, value_name = "FILE")]
+    faults: Option<PathBuf>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -64,6 +71,8 @@ struct File {
 struct EstimatorTable {
     #[serde(default = "default_wake_timeout_ms")]
     wake_timeout_ms: u64,
+    #[serde(default)]
+    faults: Option<PathBuf>,
 }
 
 fn default_wake_timeout_ms() -> u64 {
@@ -74,6 +83,7 @@ impl Default for EstimatorTable {
     fn default() -> Self {
         Self {
             wake_timeout_ms: default_wake_timeout_ms(),
+            faults: None,
         }
     }
 }
@@ -117,11 +127,32 @@ fn run(args: Args) -> Result<(), String> {
         Some(p) => VehicleConfig::load(p).map_err(|e| e.to_string())?,
         None => VehicleConfig::builtin(),
     };
+    let lap_m = path.length();
     let estimator = Estimator::new(path, EstimatorSettings::for_vehicle(&vehicle.chassis))
         .map_err(|e| format!("estimator settings: {e}"))?;
+    let injector = match args.faults.as_ref().or(file.estimator.faults.as_ref()) {
+        Some(path) => {
+            let plan = FaultPlan::load(path).map_err(|e| e.to_string())?;
+            let injector = Injector::new(&plan.estimator_part(), lap_m)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            Some((path, injector))
+        }
+        None => None,
+    };
 
     if args.common.check_config {
         rt_process::startup::print_checked(NAME, &file_name, &common);
+        if let Some((path, injector)) = &injector {
+            println!(
+                "{NAME}: fault plan {} is usable ({})",
+                path.display(),
+                if injector.is_active() {
+                    "INS faults"
+                } else {
+                    "no INS faults"
+                }
+            );
+        }
         return Ok(());
     }
     let hist = Arc::new(Histograms::new(METRICS));
@@ -141,6 +172,12 @@ fn run(args: Args) -> Result<(), String> {
         Arc::clone(&hist),
     )
     .map_err(|e| e.to_string())?;
+    if let Some((path, injector)) = injector {
+        if injector.is_active() {
+            eprintln!("{NAME}: injecting the INS faults of {}", path.display());
+        }
+        process = process.with_faults(injector);
+    }
     eprintln!("{NAME}: waiting for INS samples on {}", common.services.ins);
 
     // From here on the loop thread's small allocations come from the pool.
@@ -156,8 +193,16 @@ fn run(args: Args) -> Result<(), String> {
         silent_peer: &silent_peer,
     };
     let end = rt_process::finish::drive_counted(&mut process, &settings, &GLOBAL.0, || {});
+    let faults = process.fault_stats();
+    if let Some(f) = &faults {
+        eprintln!(
+            "{NAME}: faults: {} INS samples dropped, {} altered ({} rejected, {} accepted)",
+            f.ins_dropped, f.ins_corrupted, f.corrupted_rejected, f.corrupted_accepted
+        );
+    }
     let extra = serde_json::json!({
         "stats": process.stats(),
+        "faults": faults,
         "estimator": {
             "accepted": process.estimator().stats().accepted,
         },

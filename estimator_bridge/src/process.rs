@@ -5,9 +5,17 @@
 //! ins event ─▶ receive every InsSample ─▶ Estimator::step ─▶ publish VehicleState ─▶ notify state event
 //! (no INS within wake_timeout) ─▶ Estimator::check_stale ─▶ publish the Stale-flagged state
 //! ```
+//!
+//! With a fault plan ([`EstimatorProcess::with_faults`], the estimator part of a
+//! `faults::FaultPlan`) each received sample goes through the [`Injector`] before the
+//! estimator, on the clock of the time since the first sample: withheld (a dropout: nothing
+//! is estimated or published for it) or altered (NaN fields, garbage, a position jump, an
+//! old stamp). The estimator's checks are the same for every sample, altered or not.
 
 use core::time::Duration;
 use std::sync::Arc;
+
+use faults::{Injector, InsFate};
 
 use latency::{Histograms, Metric, MetricId};
 use rt_process::health::{HEALTH_PERIOD_NS, HealthCounters, HealthReporter};
@@ -50,6 +58,20 @@ pub struct EstimatorLoopStats {
     pub dead_publisher_events: u64,
 }
 
+/// What the fault plan did in this process (the report's `faults`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct EstimatorFaultStats {
+    /// Samples withheld from the estimator (dropouts).
+    pub ins_dropped: u64,
+    /// Samples altered before the estimator.
+    pub ins_corrupted: u64,
+    /// Altered samples the estimator rejected, and accepted.
+    pub corrupted_rejected: u64,
+    pub corrupted_accepted: u64,
+    /// When the first fault window began [s since the first sample].
+    pub fault_start_s: Option<f64>,
+}
+
 /// The ports, the estimator and the measurements of the `estimator_bridge` process.
 pub struct EstimatorProcess {
     estimator: Estimator,
@@ -64,6 +86,11 @@ pub struct EstimatorProcess {
     stats: EstimatorLoopStats,
     health: HealthReporter,
     max_step_ns: u64,
+    /// The fault plan's injector, if any, its clock's zero (the first sample) [ns] and its
+    /// counters.
+    faults: Option<Injector>,
+    clock0_ns: Option<u64>,
+    fault_stats: EstimatorFaultStats,
 }
 
 impl EstimatorProcess {
@@ -118,6 +145,28 @@ impl EstimatorProcess {
             stats: EstimatorLoopStats::default(),
             health,
             max_step_ns: 0,
+            faults: None,
+            clock0_ns: None,
+            fault_stats: EstimatorFaultStats::default(),
+        })
+    }
+
+    /// Injects `faults` into the INS samples (only its estimator part acts here) from the
+    /// first sample on; an inactive injector is ignored.
+    #[must_use]
+    pub fn with_faults(mut self, faults: Injector) -> Self {
+        self.faults = faults.is_active().then_some(faults);
+        self
+    }
+
+    /// What the fault plan did, if one is active.
+    pub fn fault_stats(&self) -> Option<EstimatorFaultStats> {
+        let r = &self.faults.as_ref()?.report;
+        Some(EstimatorFaultStats {
+            ins_dropped: r.ins_dropped,
+            ins_corrupted: r.ins_corrupted,
+            fault_start_s: r.fault_start_s,
+            ..self.fault_stats
         })
     }
 
@@ -183,16 +232,34 @@ impl EstimatorProcess {
                         msg
                     })
             };
-            let Some(ins) = sample else { break };
+            let Some(mut ins) = sample else { break };
+            let now = now_ns();
             self.hist
-                .record(self.ipc_ins, now_ns().saturating_sub(ins.header.stamp_ns));
+                .record(self.ipc_ins, now.saturating_sub(ins.header.stamp_ns));
             self.stats.samples += 1;
+            let mut fate = InsFate::Clean;
+            if let Some(faults) = &mut self.faults {
+                let t = now.saturating_sub(*self.clock0_ns.get_or_insert(now));
+                let s = self.estimator.last_good().map_or(f64::NAN, |g| g.s_m);
+                faults.observe(t, s);
+                fate = faults.ins(t, &mut ins);
+                if fate == InsFate::Dropped {
+                    continue;
+                }
+            }
             let accepted = {
                 let _span = tracing::info_span!("estimate").entered();
                 self.estimator.step(&ins, &mut self.out).is_ok()
             };
             if !accepted {
                 self.stats.rejected += 1;
+            }
+            if fate == InsFate::Corrupted {
+                if accepted {
+                    self.fault_stats.corrupted_accepted += 1;
+                } else {
+                    self.fault_stats.corrupted_rejected += 1;
+                }
             }
             self.publish()?;
             published += 1;
