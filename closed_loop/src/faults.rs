@@ -4,5 +4,5 @@
 
 pub use ::faults::{
     At, Burst, ControllerFaults, FaultError, FaultPlan, FaultReport, Injector, InsFate, InsFault,
-    InsFaultKind, Kill, Stall, TickFate,
+    InsFaultKind, Kill, LoadError, Stall, TickFate,
 };

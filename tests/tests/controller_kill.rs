@@ -40,6 +40,7 @@ fn run(name: &str, restart_after_s: Option<f64>, max_time_s: f64) -> StackSummar
         vehicle: Default::default(),
         kill_controller_after_s: Some(2.0),
         restart_controller_after_s: restart_after_s,
+        faults: None,
     };
     let summary = run_stack(&args).expect("the stack runs");
     ramp::cmd::stack::print_summary(&summary);

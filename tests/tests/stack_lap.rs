@@ -29,6 +29,7 @@ fn nominal_dry_lap_over_iceoryx2_with_a_report_from_every_process() {
         vehicle: Default::default(),
         kill_controller_after_s: None,
         restart_controller_after_s: None,
+        faults: None,
     };
     let summary = run_stack(&args).expect("the stack runs");
     ramp::cmd::stack::print_summary(&summary);

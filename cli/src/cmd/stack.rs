@@ -2,6 +2,10 @@
 //! `estimator_bridge`, `controller`, `actuator_bridge` — run in real time for one scenario,
 //! stopped cleanly, and their results and latency reports gathered (docs/stack.md).
 //!
+//! With `--faults FILE` (a fault plan, docs/faults.md) the controller injects the plan's
+//! controller faults into its ticks and the estimator bridge its INS faults into the samples
+//! ("Faults inside the processes"); the plan is validated here before any process starts.
+//!
 //! The four binaries are looked for in `--bin-dir`, else next to the running executable (and
 //! its parent directory, for a test binary in `target/<profile>/deps/`): build them with
 //! `cargo build --release -p plant -p estimator_bridge -p controller -p actuator_bridge`.
@@ -93,6 +97,31 @@ pub struct Args {
     /// With `--kill-controller-after-s`: start a new controller this long [s] after the kill.
     #[arg(long, value_name = "S", requires = "kill_controller_after_s")]
     pub restart_controller_after_s: Option<f64>,
+    /// Fault plan (TOML, docs/faults.md): the controller injects its `controller` part into
+    /// its ticks, the estimator bridge its `estimator` part into the INS samples. Times are
+    /// counted from each process's first input.
+    #[arg(long, value_name = "FILE")]
+    pub faults: Option<PathBuf>,
+}
+
+/// What `--faults` did in the processes, from their reports.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct FaultCounters {
+    /// The fault file.
+    pub file: PathBuf,
+    /// The controller's `faults` (ticks dropped, busy, stalls, restarts) and its ticks held
+    /// for want of a new valid state.
+    pub controller: Option<serde_json::Value>,
+    pub controller_ticks: Option<u64>,
+    pub controller_ticks_held: Option<u64>,
+    /// The estimator bridge's `faults` (samples dropped, altered, rejected, accepted) and the
+    /// samples it rejected in all.
+    pub estimator: Option<serde_json::Value>,
+    pub estimator_rejected: Option<u64>,
+    /// The actuator's iterations per mode (tracking, stale, fallback, no plan) [1 ms each]
+    /// and its fallback episodes.
+    pub actuator_mode_iterations: Option<serde_json::Value>,
+    pub actuator_fallback_episodes: Option<u64>,
 }
 
 /// What `--kill-controller-after-s` did, in `CLOCK_MONOTONIC` ns (the clock every process
@@ -175,6 +204,8 @@ pub struct StackSummary {
     pub health: Vec<HealthSummary>,
     /// The controller kill and restart, if asked for.
     pub controller_kill: Option<ControllerKill>,
+    /// What `--faults` did, if given.
+    pub faults: Option<FaultCounters>,
 }
 
 impl StackSummary {
@@ -278,6 +309,14 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
         args.start_s.is_finite(),
         "--start-s must be a finite arc length"
     );
+    // A bad fault plan stops the run here, before any process starts.
+    let fault_file = match &args.faults {
+        Some(f) => {
+            closed_loop::faults::FaultPlan::load(f).context("--faults")?;
+            Some(std::path::absolute(f).with_context(|| format!("--faults {}", f.display()))?)
+        }
+        None => None,
+    };
     let car = world.initial_state(args.start_s, 0.0);
     let start = format!(
         "{},{},{},{},{},{},{},{}",
@@ -368,6 +407,11 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
         }
         if let Some(v) = &args.vehicle.path {
             cmd.arg("--vehicle").arg(v);
+        }
+        if let Some(f) = &fault_file
+            && matches!(p, "controller" | "estimator_bridge")
+        {
+            cmd.arg("--faults").arg(f);
         }
         match p {
             "controller" => {
@@ -540,6 +584,7 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
     } else {
         None
     };
+    let faults = fault_file.map(|file| fault_counters(file, &processes));
     Ok(StackSummary {
         scenario: args.scenario.clone(),
         controller: kind.name().to_owned(),
@@ -550,7 +595,32 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
         lockstep,
         health,
         controller_kill: kill,
+        faults,
     })
+}
+
+/// The fault counters of the processes' reports.
+fn fault_counters(file: PathBuf, processes: &[ProcessResult]) -> FaultCounters {
+    let extra = |name: &str| {
+        processes
+            .iter()
+            .find(|p| p.name == name)
+            .and_then(|p| p.report.as_ref())
+            .map(|r| &r.extra)
+    };
+    let ctl = extra("controller");
+    let est = extra("estimator_bridge");
+    let act = extra("actuator_bridge");
+    FaultCounters {
+        file,
+        controller: ctl.map(|e| e["faults"].clone()).filter(|v| !v.is_null()),
+        controller_ticks: ctl.and_then(|e| e["stats"]["ticks"].as_u64()),
+        controller_ticks_held: ctl.and_then(|e| e["stats"]["ticks_held"].as_u64()),
+        estimator: est.map(|e| e["faults"].clone()).filter(|v| !v.is_null()),
+        estimator_rejected: est.and_then(|e| e["stats"]["rejected"].as_u64()),
+        actuator_mode_iterations: act.map(|e| e["stats"]["mode_iterations"].clone()),
+        actuator_fallback_episodes: act.and_then(|e| e["actuator"]["fallback_episodes"].as_u64()),
+    }
 }
 
 /// The same case in the lock-step simulator: outcome, where, lap times.
@@ -669,6 +739,33 @@ pub fn print_summary(s: &StackSummary) {
             h.reports,
             h.degraded,
             h.last_state.as_deref().unwrap_or("-")
+        );
+    }
+    if let Some(f) = &s.faults {
+        let show =
+            |v: &Option<serde_json::Value>| v.as_ref().map_or("-".to_owned(), |v| v.to_string());
+        println!("  faults of {}:", f.file.display());
+        println!(
+            "  {:<18} {} ({} ticks run, {} held)",
+            "controller",
+            show(&f.controller),
+            f.controller_ticks.map_or("-".to_owned(), |t| t.to_string()),
+            f.controller_ticks_held
+                .map_or("-".to_owned(), |t| t.to_string())
+        );
+        println!(
+            "  {:<18} {} ({} samples rejected in all)",
+            "estimator_bridge",
+            show(&f.estimator),
+            f.estimator_rejected
+                .map_or("-".to_owned(), |t| t.to_string())
+        );
+        println!(
+            "  {:<18} mode iterations (tracking, stale, fallback, no plan) {}, {} fallback episodes",
+            "actuator_bridge",
+            show(&f.actuator_mode_iterations),
+            f.actuator_fallback_episodes
+                .map_or("-".to_owned(), |t| t.to_string())
         );
     }
     for p in &s.processes {
