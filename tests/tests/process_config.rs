@@ -99,6 +99,51 @@ fn bad_configuration_is_a_clear_error() {
     assert_eq!(code, Some(1), "{err}");
     assert!(err.contains("--service-prefix"), "{err}");
 
+    // A bad fault plan (`--faults`): a value out of range and an unknown key, in either
+    // process (each validates the whole plan), also under `--check-config`.
+    let prob = config_file("prob.toml", "[controller]\ndrop_probability = 1.5\n");
+    let key = config_file(
+        "fault_key.toml",
+        "[[estimator]]\nkind = \"nan\"\nat = { t_s = 1.0 }\nduration = 0.5\n",
+    );
+    for bin in ["controller", "estimator_bridge"] {
+        for check in [false, true] {
+            let mut args = vec!["--faults", prob.to_str().unwrap()];
+            if check {
+                args.push("--check-config");
+            }
+            let (code, err) = run(bin, &args);
+            assert_eq!(code, Some(1), "{bin}: {err}");
+            assert!(
+                err.contains("prob.toml")
+                    && err.contains("controller.drop_probability")
+                    && err.contains("[0, 1]"),
+                "{bin}: {err}"
+            );
+            assert!(!err.contains("panicked"), "{bin}: {err}");
+        }
+        let (code, err) = run(bin, &["--faults", key.to_str().unwrap()]);
+        assert_eq!(code, Some(1), "{bin}: {err}");
+        assert!(
+            err.contains("fault_key.toml") && err.contains("unknown field `duration`"),
+            "{bin}: {err}"
+        );
+        let (code, err) = run(bin, &["--faults", "/nonexistent/faults.toml"]);
+        assert_eq!(code, Some(1), "{bin}: {err}");
+        assert!(
+            err.contains("/nonexistent/faults.toml") && err.contains("cannot read"),
+            "{bin}: {err}"
+        );
+    }
+    let good = config_file(
+        "faults.toml",
+        "seed = 1\n[controller]\ndrop_every = 3\n[[estimator]]\nkind = \"dropout\"\nat = { s_m = 60.0 }\nduration_s = 0.2\n",
+    );
+    for bin in ["controller", "estimator_bridge"] {
+        let (code, err) = run(bin, &["--faults", good.to_str().unwrap(), "--check-config"]);
+        assert_eq!(code, Some(0), "{bin}: {err}");
+    }
+
     let bad_cpu = config_file("cpu.toml", "[process]\ncpu = 4096\n");
     let (code, err) = run("controller", &["--config", bad_cpu.to_str().unwrap()]);
     assert_eq!(code, Some(1), "{err}");
