@@ -372,6 +372,22 @@ mod tests {
     }
 
     #[test]
+    fn the_example_of_the_processes_section_parses() {
+        let doc = include_str!("../../docs/faults.md");
+        let section = doc
+            .find("## Faults inside the processes")
+            .expect("the section");
+        let doc = &doc[section..];
+        let start = doc.find("```toml\n").expect("a TOML block") + 8;
+        let len = doc[start..].find("```").expect("its end");
+        let p = FaultPlan::from_toml(&doc[start..start + len]).unwrap();
+        assert_eq!(p.controller.stalls[0].delay_ms, 200.0);
+        assert_eq!(p.estimator_part().estimator.len(), 2);
+        assert!(p.estimator_part().controller.stalls.is_empty());
+        assert!(p.controller_part().estimator.is_empty());
+    }
+
+    #[test]
     fn toml_round_trips() {
         let text = r#"
             seed = 7
