@@ -143,7 +143,9 @@ fn plan_layout() {
     ];
     assert_eq!(
         fields.map(|f| f.0),
-        [0, 24, 32, 40, 48, 56, 64, 72, 80, 84, 88, 92, 93, 94, 96, 1656]
+        [
+            0, 24, 32, 40, 48, 56, 64, 72, 80, 84, 88, 92, 93, 94, 96, 1656
+        ]
     );
     assert_eq!(fields[14].1, N_NODES_MAX * CONTROL_DIM * 8);
     assert_eq!(fields[15].1, N_NODES_MAX * STATE_DIM * 8);

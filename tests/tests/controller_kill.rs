@@ -38,8 +38,9 @@ fn run(name: &str, restart_after_s: Option<f64>, max_time_s: f64) -> StackSummar
         compare_lockstep: false,
         json: None,
         vehicle: Default::default(),
-        kill_controller_after_s: Some(2.0),
-        restart_controller_after_s: restart_after_s,
+        kill: "controller".into(),
+        kill_after_s: Some(2.0),
+        restart_after_s,
         faults: None,
     };
     let summary = run_stack(&args).expect("the stack runs");
@@ -62,7 +63,7 @@ fn actuator_times(summary: &StackSummary) -> (Option<u64>, Option<u64>) {
 }
 
 fn check_fallback(summary: &StackSummary) -> u64 {
-    let kill = summary.controller_kill.expect("the controller was killed");
+    let kill = summary.kill.clone().expect("the controller was killed");
     assert!(
         kill.killed_ns > kill.released_ns && kill.released_ns > 0,
         "{kill:?}"
@@ -99,7 +100,7 @@ fn a_sigkilled_controller_falls_back_and_the_car_stops_on_track() {
 fn a_restarted_controller_resumes_its_plans_and_the_car_races_again() {
     let summary = run("ctrl-restart", Some(1.0), 60.0);
     let fallback = check_fallback(&summary);
-    let kill = summary.controller_kill.unwrap();
+    let kill = summary.kill.clone().unwrap();
     let restarted = kill.restarted_ns.expect("restarted");
     let (_, tracking) = actuator_times(&summary);
     let tracking = tracking.expect("the actuator tracked again");

@@ -41,8 +41,9 @@ fn run(name: &str, faults: &str) -> StackSummary {
         compare_lockstep: false,
         json: None,
         vehicle: Default::default(),
-        kill_controller_after_s: None,
-        restart_controller_after_s: None,
+        kill: "controller".into(),
+        kill_after_s: None,
+        restart_after_s: None,
         faults: Some(fault_file(name, faults)),
     };
     let summary = run_stack(&args).expect("the stack runs");
@@ -194,8 +195,9 @@ fn a_bad_fault_plan_stops_ramp_stack_before_any_process_starts() {
         compare_lockstep: false,
         json: None,
         vehicle: Default::default(),
-        kill_controller_after_s: None,
-        restart_controller_after_s: None,
+        kill: "controller".into(),
+        kill_after_s: None,
+        restart_after_s: None,
         faults: Some(fault_file("bad", "[controller]\ndrop_probability = 1.5\n")),
     };
     let e = format!("{:#}", run_stack(&args).unwrap_err());

@@ -27,8 +27,9 @@ fn nominal_dry_lap_over_iceoryx2_with_a_report_from_every_process() {
         compare_lockstep: false,
         json: None,
         vehicle: Default::default(),
-        kill_controller_after_s: None,
-        restart_controller_after_s: None,
+        kill: "controller".into(),
+        kill_after_s: None,
+        restart_after_s: None,
         faults: None,
     };
     let summary = run_stack(&args).expect("the stack runs");

@@ -48,10 +48,14 @@ pub struct Args {
     /// for the risk-averse one); it weighs every chain, the risk-averse MPC's particles included.
     #[arg(long)]
     pub q_beta: Option<f64>,
-    /// Risk-averse: apply the plans' controls alone, not their feedback law (the paper's
-    /// tracking; `shared_types::plan_flags::FEEDBACK`).
-    #[arg(long)]
+    /// Apply the plans' controls alone, not their feedback law (the paper's tracking;
+    /// `shared_types::plan_flags::FEEDBACK`; the risk-averse MPC's default is the law).
+    #[arg(long, conflicts_with = "plan_feedback")]
     pub no_plan_feedback: bool,
+    /// Track the plans with their feedback law even for a nominal MPC (a control experiment:
+    /// its plan does not assume the law).
+    #[arg(long)]
+    pub plan_feedback: bool,
     /// When a tick's plan reaches the actuator: a fixed delay in whole milliseconds (default
     /// 5, deterministic), or `measured` (the tick's own wall time, which depends on the machine).
     #[arg(long, default_value = "5", value_parser = parse_compute_delay)]
@@ -81,8 +85,8 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
         anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
         controller.spec.iterations_per_tick = n;
     }
-    if args.no_plan_feedback {
-        controller.spec.plan_feedback = false;
+    if args.no_plan_feedback || args.plan_feedback {
+        controller.spec.plan_feedback = args.plan_feedback;
     }
     if let Some(gain) = args.wheel_speed_gain {
         controller.spec.lqr.wheel_speed_gain_min = gain;

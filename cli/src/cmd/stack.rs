@@ -90,13 +90,22 @@ pub struct Args {
     pub json: Option<PathBuf>,
     #[command(flatten)]
     pub vehicle: VehicleArg,
-    /// Fault injection (issue 8): SIGKILL the controller this long [s of wall time] after the
-    /// car is released (the actuator's first `Running` health report).
-    #[arg(long, value_name = "S")]
-    pub kill_controller_after_s: Option<f64>,
-    /// With `--kill-controller-after-s`: start a new controller this long [s] after the kill.
-    #[arg(long, value_name = "S", requires = "kill_controller_after_s")]
-    pub restart_controller_after_s: Option<f64>,
+    /// Fault injection (issue 8): the process `--kill-after-s` SIGKILLs: controller
+    /// (default), estimator_bridge or actuator_bridge.
+    #[arg(long, value_name = "PROCESS", default_value = "controller")]
+    pub kill: String,
+    /// SIGKILL the `--kill` process this long [s of wall time] after the car is released
+    /// (the actuator's first `Running` health report).
+    #[arg(long, value_name = "S", alias = "kill-controller-after-s")]
+    pub kill_after_s: Option<f64>,
+    /// With `--kill-after-s`: start a new one this long [s] after the kill.
+    #[arg(
+        long,
+        value_name = "S",
+        requires = "kill_after_s",
+        alias = "restart-controller-after-s"
+    )]
+    pub restart_after_s: Option<f64>,
     /// Fault plan (TOML, docs/faults.md): the controller injects its `controller` part into
     /// its ticks, the estimator bridge its `estimator` part into the INS samples. Times are
     /// counted from each process's first input.
@@ -124,16 +133,31 @@ pub struct FaultCounters {
     pub actuator_fallback_episodes: Option<u64>,
 }
 
-/// What `--kill-controller-after-s` did, in `CLOCK_MONOTONIC` ns (the clock every process
-/// stamps by, so comparable with the actuator's `first_fallback_ns`).
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct ControllerKill {
+/// What `--kill-after-s` did, in `CLOCK_MONOTONIC` ns (the clock every process stamps by, so
+/// comparable with the actuator's `first_fallback_ns`).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Kill {
+    /// The process killed.
+    pub process: String,
     /// When the car was released (the actuator's first `Running` report was received).
     pub released_ns: u64,
     /// When the SIGKILL was sent.
     pub killed_ns: u64,
     /// When the new controller was started, if it was.
     pub restarted_ns: Option<u64>,
+}
+
+/// The index in [`PROCESSES`] of the process `--kill` names (the plant is the car: killing
+/// it ends the run, so it is not one of them).
+fn kill_target(name: &str) -> anyhow::Result<usize> {
+    PROCESSES
+        .iter()
+        .position(|p| *p == name && *p != "plant_sim")
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "--kill `{name}`: expected controller, estimator_bridge or actuator_bridge"
+            )
+        })
 }
 
 /// What one process left behind.
@@ -202,8 +226,8 @@ pub struct StackSummary {
     pub lockstep: Option<serde_json::Value>,
     /// The health reports of each process, in [`PROCESSES`] order.
     pub health: Vec<HealthSummary>,
-    /// The controller kill and restart, if asked for.
-    pub controller_kill: Option<ControllerKill>,
+    /// The kill and restart, if asked for.
+    pub kill: Option<Kill>,
     /// What `--faults` did, if given.
     pub faults: Option<FaultCounters>,
 }
@@ -462,18 +486,16 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
     let plant = children.len() - 1;
     let mut early: Option<(String, Option<i32>, PathBuf)> = None;
     let mut plant_exit = None;
-    let ctrl = PROCESSES
-        .iter()
-        .position(|p| *p == "controller")
-        .expect("the controller is one of the processes");
-    let mut kill = args
-        .kill_controller_after_s
-        .map(|_| ControllerKill::default());
-    // Whether the controller is dead on purpose (killed, not yet restarted).
-    let mut ctrl_dead = false;
+    let victim = kill_target(&args.kill)?;
+    let mut kill = args.kill_after_s.map(|_| Kill {
+        process: PROCESSES[victim].to_owned(),
+        ..Kill::default()
+    });
+    // Whether the victim is dead on purpose (killed, not yet restarted).
+    let mut victim_dead = false;
     'wait: while began.elapsed() < limit {
         for (k, (p, c, log)) in children.iter_mut().enumerate() {
-            if k == ctrl && ctrl_dead {
+            if k == victim && victim_dead {
                 continue;
             }
             if let Ok(Some(status)) = c.try_wait() {
@@ -486,7 +508,7 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
             }
         }
         drain_health(&mut health);
-        if let (Some(after), Some(kill)) = (args.kill_controller_after_s, kill.as_mut()) {
+        if let (Some(after), Some(kill)) = (args.kill_after_s, kill.as_mut()) {
             let now = shared_types::rt::now_ns();
             let actuator_running = health.iter().any(|h| {
                 h.process == "actuator_bridge" && h.last_state.as_deref() == Some("running")
@@ -498,25 +520,26 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
                 && kill.killed_ns == 0
                 && now >= kill.released_ns + (after * 1e9) as u64
             {
-                let c = &mut children[ctrl].1;
+                let c = &mut children[victim].1;
                 let _ = c.kill(); // SIGKILL: no cleanup of its own.
                 let _ = c.wait();
                 kill.killed_ns = shared_types::rt::now_ns();
-                ctrl_dead = true;
-                eprintln!("ramp stack: SIGKILLed the controller");
+                victim_dead = true;
+                eprintln!("ramp stack: SIGKILLed the {}", kill.process);
             }
-            if let Some(again) = args.restart_controller_after_s
-                && ctrl_dead
+            if let Some(again) = args.restart_after_s
+                && victim_dead
                 && kill.restarted_ns.is_none()
                 && now >= kill.killed_ns + (again * 1e9) as u64
             {
-                let log = args.report_dir.join("controller.restarted.log");
-                match spawn_one(ctrl, "controller", &log) {
+                let name = PROCESSES[victim];
+                let log = args.report_dir.join(format!("{name}.restarted.log"));
+                match spawn_one(victim, name, &log) {
                     Ok(child) => {
-                        children[ctrl] = ("controller", child, log);
+                        children[victim] = (name, child, log);
                         kill.restarted_ns = Some(shared_types::rt::now_ns());
-                        ctrl_dead = false;
-                        eprintln!("ramp stack: restarted the controller");
+                        victim_dead = false;
+                        eprintln!("ramp stack: restarted the {name}");
                     }
                     Err(e) => {
                         for (_, c, _) in &mut children {
@@ -594,7 +617,7 @@ pub fn run_stack(args: &Args) -> anyhow::Result<StackSummary> {
         processes,
         lockstep,
         health,
-        controller_kill: kill,
+        kill,
         faults,
     })
 }

@@ -41,7 +41,7 @@ pub struct GridArgs {
     /// CVaR levels α, comma-separated, each in (0, 1].
     #[arg(long, value_delimiter = ',', default_value = "0.05,0.1,0.2,0.5")]
     pub alpha: Vec<f64>,
-    /// Sample counts M, comma-separated; at most the 10 MPC samples of Table I.
+    /// Sample counts M, comma-separated, each in 1..=200 (beyond ten, seeded draws from the box Table I spans).
     #[arg(long, value_delimiter = ',', default_value = "10")]
     pub samples: Vec<usize>,
     /// Runs at each grid point.
