@@ -162,6 +162,11 @@ pub struct Actuator {
     /// When the running fallback episode began to blend its steering from the plan's.
     blend_since_ns: Option<u64>,
     stats: ActuatorStats,
+    /// Dead reckoning without states: `(t_ns, s, v)` integrated from the newest state once it
+    /// is older than `max_dead_reckoning_ns`, `v` falling at the commanded braking.
+    blind: Option<(u64, f64, f64)>,
+    /// Deceleration the last command asked of the brakes (m/s², ≥ 0).
+    last_decel_mps2: f64,
     /// The gains `K(s)` of the plans' feedback law `u = ū(s) − K(s) (x − x̄(s))`, applied to
     /// plans flagged [`plan_flags::FEEDBACK`].
     feedback: Option<GainSchedule>,
@@ -200,6 +205,8 @@ impl Actuator {
             blend_since_ns: None,
             stats: ActuatorStats::default(),
             feedback: None,
+            blind: None,
+            last_decel_mps2: 0.0,
         })
     }
 
@@ -299,11 +306,26 @@ impl Actuator {
             }
         };
 
+        let cap = self.settings.max_dead_reckoning_ns;
         let s = match (&self.state, self.has_plan) {
+            (Some(st), _) if now_ns.saturating_sub(st.ins_stamp_ns) > cap => {
+                // The estimator is silent: keep moving along the path at the speed the
+                // commanded braking leaves, so the safe stop steers for the curve the car is
+                // in, not for where the last state was.
+                let (t0, s0, v0) = *self.blind.get_or_insert((
+                    st.ins_stamp_ns + cap,
+                    st.s + st.v * st.d_phi.cos() * (cap as f64 / NS_PER_S),
+                    st.v,
+                ));
+                let dt = now_ns.saturating_sub(t0) as f64 / NS_PER_S;
+                let v = (v0 - self.last_decel_mps2 * dt).max(0.0);
+                let s = s0 + 0.5 * (v0 + v) * dt;
+                self.blind = Some((now_ns, s, v));
+                s
+            }
             (Some(st), _) => {
-                let dt_ns = now_ns
-                    .saturating_sub(st.ins_stamp_ns)
-                    .min(self.settings.max_dead_reckoning_ns);
+                self.blind = None;
+                let dt_ns = now_ns.saturating_sub(st.ins_stamp_ns);
                 st.s + st.v * st.d_phi.cos() * (dt_ns as f64 / NS_PER_S)
             }
             (None, true) => self.plan.s0_m,
@@ -314,6 +336,7 @@ impl Actuator {
             CommandMode::Tracking | CommandMode::Stale => {
                 let mut u = control_at(&self.plan, s);
                 if self.plan.flags & plan_flags::FEEDBACK != 0
+                    && self.blind.is_none()
                     && let (Some(gains), Some(st)) = (&self.feedback, &self.state)
                 {
                     let x = [st.r, st.v, st.beta, st.omega_r, st.d_fz, st.e, st.d_phi];
@@ -347,21 +370,30 @@ impl Actuator {
                 let since_s = self
                     .blend_since_ns
                     .map_or(0.0, |t0| now_ns.saturating_sub(t0) as f64 / NS_PER_S);
-                let st = self.state.map(|st| StopState {
-                    s,
-                    v: st.v,
-                    e: st.e,
-                    d_phi: st.d_phi,
-                    r: st.r,
-                    beta: st.beta,
-                    omega_r: st.omega_r,
-                });
+                let st = match (self.blind, self.state) {
+                    (Some((_, _, v)), _) => Some(self.safe_stop.on_target(s, v)),
+                    (None, st) => st.map(|st| StopState {
+                        s,
+                        v: st.v,
+                        e: st.e,
+                        d_phi: st.d_phi,
+                        r: st.r,
+                        beta: st.beta,
+                        omega_r: st.omega_r,
+                    }),
+                };
                 self.safe_stop
                     .step(
                         st.as_ref(),
                         since_s,
                         u_plan[control_index::DELTA_RAD],
-                        self.settings.fallback_decel_mps2,
+                        // Blind, every metre travelled adds to the error: brake as hard as the
+                        // friction circle allows.
+                        if self.blind.is_some() {
+                            self.safe_stop.max_decel(0.0)
+                        } else {
+                            self.settings.fallback_decel_mps2
+                        },
                         plan_brake,
                     )
                     .0
@@ -373,6 +405,10 @@ impl Actuator {
         };
         let [delta, tau_comb_r, tau_brake_f] = self.settings.limits.clamp(u);
         let (tau_engine, tau_brake_r) = split_rear_torque(tau_comb_r);
+        // The brakes' share of the deceleration (the blind dead reckoning's; drag neglected,
+        // so the speed is overestimated, never under).
+        let veh = &self.settings.vehicle;
+        self.last_decel_mps2 = -(tau_brake_r + tau_brake_f) / (veh.r_w * veh.m);
 
         // Fallback time.
         match (mode == CommandMode::Fallback, self.fallback_since_ns) {

@@ -533,6 +533,22 @@ impl SafeStop {
         Self::lerp(&self.e_t, self.locate(s))
     }
 
+    /// The state of a car exactly on the safe stop's target path at `s` with speed `v`
+    /// (m, m/s): lateral target, its heading, the target curvature's yaw rate, no sideslip,
+    /// a rolling rear wheel. What the stop steers by when no state has come for a while.
+    pub fn on_target(&self, s: f64, v: f64) -> StopState {
+        let at = self.locate(s);
+        StopState {
+            s,
+            v,
+            e: Self::lerp(&self.e_t, at),
+            d_phi: Self::lerp(&self.phi_t, at),
+            r: v * Self::lerp(&self.kappa_t, at),
+            beta: 0.0,
+            omega_r: v / self.veh.r_w,
+        }
+    }
+
     /// Grip of each axle for braking `(G_f, G_r)` (N, ≥ 0) at deceleration `a_x` and lateral
     /// acceleration `a_y`: the friction circle of `η μ F_z` with the quasi-static loads
     /// `F_zf = m (g b + a_x h)/L`, `F_zr = m (g a − a_x h)/L`, less the side forces

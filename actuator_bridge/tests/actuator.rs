@@ -66,16 +66,23 @@ fn step_interpolates_at_the_dead_reckoned_s() {
     // Without a new state the same state is extrapolated further...
     act.step(t + 9 * MS, None, &mut out);
     assert!(close(out.s_m, 100.5 + 20.0 * 0.1f64.cos() * 0.009));
-    // ... but no further than 100 ms.
+    // ... beyond 100 ms, along the path at the speed the commanded braking leaves (the
+    // estimator is silent; `with_the_estimator_silent_…` below).
     act.step(t + 140 * MS, None, &mut out);
-    assert!(close(out.s_m, 100.5 + 20.0 * 0.1f64.cos() * 0.1));
+    let capped = 100.5 + 20.0 * 0.1f64.cos() * 0.1;
+    assert!(
+        out.s_m > capped && out.s_m <= capped + 20.0 * 0.04 + 1e-9,
+        "{}",
+        out.s_m
+    );
     // An older state changes nothing, a newer one replaces it.
+    let blind = out.s_m;
     act.step(
         t + 141 * MS,
         Some(&state(0, t - MS, 50.0, 20.0, 0.0, 0.0)),
         &mut out,
     );
-    assert!(close(out.s_m, 100.5 + 20.0 * 0.1f64.cos() * 0.1));
+    assert!(out.s_m > blind && out.s_m < blind + 0.021, "{}", out.s_m);
     act.step(
         t + 141 * MS,
         Some(&state(2, t + 141 * MS, 103.0, 20.0, 0.0, 0.0)),
@@ -556,4 +563,60 @@ fn flagged_plans_are_tracked_with_their_feedback_law_and_others_are_not() {
     let mut bad = p;
     bad.flags = 0b10;
     assert!(bad.validate().is_err());
+}
+
+#[test]
+fn with_the_estimator_silent_the_stop_dead_reckons_along_the_path_and_steers_for_the_curve() {
+    let mut act = actuator();
+    let veh = act.settings().vehicle;
+    let t = 1_000 * MS;
+    act.set_plan(&plan(1, t, 100.0, 3.0, 5, |_| [0.0, 0.0, 0.0]), t)
+        .unwrap();
+    let mut out = ActuatorCommand::default();
+    // The last state: 30 m/s at s = 120 m, on the straight before turn 1 (apex ≈ 215 m).
+    act.step(t, Some(&state(1, t, 120.0, 30.0, 0.0, 0.0)), &mut out);
+    // Then nothing. Within the dead-reckoning cap s moves at v; beyond it, at the speed the
+    // commanded braking leaves, integrated step by step.
+    let (mut s_prev, mut v_hat, mut v_hat_prev) = (out.s_m, 30.0f64, 30.0f64);
+    let mut max_delta = 0.0f64;
+    for k in 1..=8_000u64 {
+        act.step(t + k * MS, None, &mut out);
+        let (decel, _) = braking(&out, &veh);
+        let ds = out.s_m - s_prev;
+        assert!(ds >= 0.0, "s went back at step {k}");
+        if k == 100 {
+            assert!(close(out.s_m, 120.0 + 30.0 * 0.1), "{}", out.s_m);
+        }
+        if k > 101 {
+            // At most the last speed, and falling at the brakes' deceleration.
+            // Between the speeds at the step's ends (the trapezoid of the two).
+            assert!(
+                ds <= v_hat_prev * 1e-3 + 1e-9 && ds >= v_hat * 1e-3 - 1e-9,
+                "step {k}: {ds} m at {v_hat}..{v_hat_prev} m/s"
+            );
+        }
+        v_hat_prev = v_hat;
+        if k >= 100 {
+            v_hat = (v_hat - decel * 1e-3).max(0.0);
+        }
+        s_prev = out.s_m;
+        if (200.0..230.0).contains(&out.s_m) {
+            max_delta = max_delta.max(out.delta_rad);
+        }
+        assert_eq!(out.validate(), Ok(()));
+    }
+    assert_eq!(out.mode(), Ok(CommandMode::Fallback));
+    // It braked to a stop short of a full lap and steered into turn 1 on the way.
+    let stop_s = out.s_m;
+    assert!(
+        stop_s > 150.0 && stop_s < 300.0,
+        "stopped at s = {stop_s} m"
+    );
+    if stop_s > 210.0 {
+        assert!(max_delta > 0.03, "steering in turn 1: {max_delta} rad");
+    }
+    // A state again: the dead reckoning resets to it.
+    let now = t + 8_001 * MS;
+    act.step(now, Some(&state(2, now, 140.0, 5.0, 0.0, 0.0)), &mut out);
+    assert_eq!(out.s_m, 140.0);
 }

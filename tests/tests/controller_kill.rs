@@ -4,8 +4,10 @@
 //! main straight. The actuator bridge must fall back within its 400 ms plan-age threshold
 //! and its safe stop must stop the car on track (the plant's outcome); restarted, the new
 //! controller's plans must bring the actuator back to tracking and the car must complete
-//! its lap (restarted 1 s after the kill). The two runs share the machine's two cores, so they run one at a time (≈ 20 s
-//! and ≈ 30 s of wall time).
+//! its lap (restarted 1 s after the kill). The same for the `estimator_bridge`: with no
+//! state at all the actuator dead-reckons along the path and stops the car blind; restarted,
+//! states, plans and racing resume. The runs share the machine's two cores, so they run one
+//! at a time (≈ 10–30 s of wall time each).
 
 use std::sync::Mutex;
 
@@ -18,6 +20,15 @@ const EXPIRE_NS: f64 = 400e6;
 static STACK: Mutex<()> = Mutex::new(());
 
 fn run(name: &str, restart_after_s: Option<f64>, max_time_s: f64) -> StackSummary {
+    run_killing("controller", name, restart_after_s, max_time_s)
+}
+
+fn run_killing(
+    process: &str,
+    name: &str,
+    restart_after_s: Option<f64>,
+    max_time_s: f64,
+) -> StackSummary {
     let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
     let bin_dir = ramp_tests::stack_bin_dir();
     let report_dir = std::env::temp_dir().join(format!("ramp-{name}-test-{}", std::process::id()));
@@ -38,7 +49,7 @@ fn run(name: &str, restart_after_s: Option<f64>, max_time_s: f64) -> StackSummar
         compare_lockstep: false,
         json: None,
         vehicle: Default::default(),
-        kill: "controller".into(),
+        kill: process.into(),
         kill_after_s: Some(2.0),
         restart_after_s,
         faults: None,
@@ -116,6 +127,41 @@ fn a_restarted_controller_resumes_its_plans_and_the_car_races_again() {
         "plans resumed {:.2} s after the restart",
         (tracking - restarted) as f64 * 1e-9
     );
+    let run = summary.run.as_ref().expect("the plant's outcome");
+    assert!(summary.completed, "{run}");
+    assert!(run["min_margin_m"].as_f64().unwrap() > 0.0, "{run}");
+    assert!(run["max_abs_beta_rad"].as_f64().unwrap() < 0.2, "{run}");
+}
+
+#[test]
+fn a_sigkilled_estimator_bridge_leaves_the_car_blind_and_it_is_stopped_on_track() {
+    let summary = run_killing("estimator_bridge", "est-kill", None, 40.0);
+    let kill = summary
+        .kill
+        .clone()
+        .expect("the estimator bridge was killed");
+    assert_eq!(kill.process, "estimator_bridge");
+    let (fallback, _) = actuator_times(&summary);
+    // The controller has no new state either: the last plan expires 400 ms after the last
+    // state, and the actuator stops the car on the dead-reckoned path.
+    let after = fallback.expect("the actuator fell back") as f64 - kill.killed_ns as f64;
+    assert!(
+        (EXPIRE_NS - 100e6..=EXPIRE_NS + 20e6).contains(&after),
+        "fallback {:.1} ms after the kill",
+        after * 1e-6
+    );
+    let run = summary.run.as_ref().expect("the plant's outcome");
+    assert_eq!(run["outcome"], "stalled", "{run}");
+    assert!(run["min_margin_m"].as_f64().unwrap() > 0.0, "{run}");
+    assert!(run["max_abs_beta_rad"].as_f64().unwrap() < 0.2, "{run}");
+    assert_eq!(run["stale_command_steps"], 0, "{run}");
+}
+
+#[test]
+fn a_restarted_estimator_bridge_brings_states_plans_and_racing_back() {
+    let summary = run_killing("estimator_bridge", "est-restart", Some(0.3), 60.0);
+    let kill = summary.kill.clone().unwrap();
+    assert!(kill.restarted_ns.is_some(), "{kill:?}");
     let run = summary.run.as_ref().expect("the plant's outcome");
     assert!(summary.completed, "{run}");
     assert!(run["min_margin_m"].as_f64().unwrap() > 0.0, "{run}");
