@@ -109,7 +109,9 @@ struct StateSnap {
 ///    exact progress rate has the factor `1 / (1 − κ e)`; the actuator has no path, and over
 ///    the 4–10 ms between states the neglect is ≤ 12 % of ≤ 0.3 m (`|κ e| ≤ 5/40` on the
 ///    oval), i.e. centimetres against a 3 m node spacing. Without any state yet, `s` is the
-///    plan's `s0_m`.
+///    plan's `s0_m`. Beyond the cap the estimator is taken as silent (**blind**): `s` and
+///    `v` are integrated on from the newest state, `v` falling at the deceleration of the
+///    actuator's own brake commands.
 /// 3. **Mode** from the plan's age `now − plan.ins_stamp_ns` (the age of the state it was
 ///    computed from): `≤ stale_after_ns` → [`CommandMode::Tracking`]; `≤ expire_after_ns` →
 ///    [`CommandMode::Stale`]; beyond → [`CommandMode::Fallback`]; no plan yet →
@@ -118,8 +120,11 @@ struct StateSnap {
 ///    `Tracking` at once.
 /// 4. **Controls.**
 ///    - `Tracking`, `Stale`: the plan's controls interpolated linearly at `s` ([`control_at`],
-///      held beyond the ends).
-///    - `Fallback`: the [`SafeStop`] on the newest state (dead-reckoned `s`): engine off,
+///      held beyond the ends); for a plan flagged [`plan_flags::FEEDBACK`], plus its
+///      feedback law `−K(s) (x − x̄(s))` ([`Actuator::set_plan_feedback`]; not while blind).
+///    - `Fallback`: the [`SafeStop`] on the newest state (dead-reckoned `s`; blind, a car on
+///      the stop's target path at the dead-reckoned `s` and `v`, braked at the friction
+///      circle's limit rather than the base deceleration): engine off,
 ///      braking from [`ActuatorSettings::fallback_decel_mps2`] up to what the friction circle
 ///      allows, in time for the curvature ahead (a braking-speed profile along the reference
 ///      path), split so that the rear does not lock; steering along the reference path

@@ -25,10 +25,10 @@ pub struct ActuatorSettings {
     /// planner periods, about 12 m at 30 m/s; the plan's horizon (≈ 96 m) still covers the
     /// road ahead, so the fallback's steering has a plan to follow.
     pub expire_after_ns: u64,
-    /// Dead reckoning of `s` from the newest state extrapolates at most this far (ns); beyond
-    /// it `s` is held. Default 100 ms: ten periods of a 100 Hz estimator. The extrapolation
-    /// exists to bridge the 4–10 ms between states at 1 kHz, not to stand in for a silent
-    /// estimator.
+    /// Dead reckoning of `s` from the newest state at its speed reaches at most this far (ns);
+    /// beyond it the estimator is taken as silent and the actuator goes blind (`s` and `v`
+    /// integrated on at its own commanded braking, the safe stop at the friction limit, see
+    /// [`Actuator`](crate::Actuator)). Default 100 ms: ten periods of a 100 Hz estimator.
     pub max_dead_reckoning_ns: u64,
     /// The safe stop's base deceleration (m/s², ≥ 0): what it brakes at where the road ahead
     /// asks for no more (the straights, far from a turn). Default 4 m/s²: firm, and well
