@@ -37,7 +37,7 @@ pub fn plan_feedback_gains(
 }
 
 /// The feedback term `−K(s) (x − x̄(s))` for the car's regulated states `x` at arc length `s`
-/// [m] on `plan` (validated).
+/// (m) on `plan` (validated).
 pub fn correction(
     gains: &GainSchedule,
     plan: &Plan,
@@ -53,7 +53,7 @@ pub fn correction(
     })
 }
 
-/// The predicted states of `plan` at arc length `s` [m], interpolated linearly between the
+/// The predicted states of `plan` at arc length `s` (m), interpolated linearly between the
 /// nodes and held beyond the ends, as [`control_at`](crate::control_at) does the controls.
 pub fn state_at(plan: &Plan, s: f64) -> [f64; STATE_DIM] {
     let n = plan.nodes();
