@@ -464,10 +464,22 @@ fn shift_positive(x: &mut [f64], on: &[f64]) {
 }
 
 /// Warm start: `w = 0` (a real-time iteration's next QP is in the step from the iterate the
-/// previous step has just moved to), `s = max(h, floor)` — exactly feasible for `w = 0` on
-/// every side with a margin above the floor — and the previous solve's duals, raised so that
-/// every product `s·z ≥ floor`: `z = max(z_prev, floor/s)`. Returns false when there is
-/// nothing to start from.
+/// previous step has just moved to), `s = max(|h|, floor)` — exactly feasible for `w = 0` on
+/// every side that `w = 0` satisfies, with a margin above the floor — and the previous solve's
+/// duals, raised so that every product `s·z ≥ floor`: `z = max(z_prev, floor/s)`. Returns
+/// false when there is nothing to start from.
+///
+/// A side that `w = 0` violates (`h < 0`) starts at `s = −h` rather than at the floor. In the
+/// nominal real-time loop a quarter of the QPs have such sides: the condensed prediction
+/// `c_N` of the last node, the previous plan's small defects propagated open loop through
+/// 96 m of unstable dynamics, lies metres beyond a track bound (median 15 m, in scaled
+/// units). With `s = floor` those sides and their neighbours started at `(s, z) = (floor, 1)`
+/// and the first 3–5 steps were cut to `α` of 0.03–0.7 by the neighbours' `z` (the sides the
+/// control step moves away from); with `s = −h` the iterations per solve of the closed-loop
+/// lap (`ramp bench --controller nominal`) went from mean 6.5, 99th percentile 12, max 14 to
+/// 5.8, 9, 11. Scaled variants (`s = c·|h|`, `c` = 0.25–4, or `floor + |h|`) gave the same;
+/// making such a soft row feasible through its elastic slack instead (`Δt = floor − h`) gave
+/// mean 7.2, 99th percentile 15: the optimum steers back rather than paying for the slack.
 ///
 /// Measured on real MPC QP sequences (`benches/qp_backends.rs`, N = 32), iterations per
 /// solve cold → warm: 10.9 → 4.7 (M = 0), 16.7 → 8.4 (M = 10), 34.5 → 18.5 (M = 100).
@@ -483,7 +495,9 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
     ws.it.w.fill(0.0);
     for s in 0..ws.layout.sides {
         let on = ws.on[s];
-        let sv = ws.h_side[s].max(floor);
+        let h = ws.h_side[s];
+        // a side violated at `w = 0` starts as far inside as it is violated, not at the floor
+        let sv = h.abs().max(floor);
         ws.it.s[s] = on * sv + (1.0 - on);
         // every product s·z at least `floor`: centred at μ ≈ floor on the inactive sides
         ws.it.z[s] = on * ws.prev_z[s].max(floor / sv);
