@@ -481,6 +481,17 @@ fn shift_positive(x: &mut [f64], on: &[f64]) {
 /// making such a soft row feasible through its elastic slack instead (`Δt = floor − h`) gave
 /// mean 7.2, 99th percentile 15: the optimum steers back rather than paying for the slack.
 ///
+/// The lower bounds of the elastic variables (node-row slacks, `Δy`, `Δσ`) whose variable
+/// sits at the bound (`h = 0` when the slack is zero) carry a dual of about the slack's
+/// weight (100): at `s = floor` their products (≈ 1) were 100 times the others' and set the
+/// starting `μ ≈ 0.12` of the nominal QPs. Such a side with `z_prev > 1` starts at
+/// `s = max(h, floor/√z_prev)`: same lap, iterations mean 5.8 → 5.5, 99th percentile 9 → 8,
+/// max 11; the risk-averse wet lap (`--controller risk-averse --scenario wet`, 2400 QPs)
+/// 8.8 → 8.2 (99th percentile 23–24, max 45 → 49, no `NumericalError` instead of 8).
+/// Tried: `floor/z_prev` (products exactly `floor`): a nominal QP of 23 iterations; the same
+/// rule on every side: risk-averse mean 8.7, 99th percentile 28, max 56; on the control
+/// boxes and node rows only: no change on the nominal, risk-averse max 100.
+///
 /// Measured on real MPC QP sequences (`benches/qp_backends.rs`, N = 32), iterations per
 /// solve cold → warm: 10.9 → 4.7 (M = 0), 16.7 → 8.4 (M = 10), 34.5 → 18.5 (M = 100).
 /// Alternatives tried: the previous slacks instead of the margins (6.5, 9.4, 25.4 iterations);
@@ -493,14 +504,20 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
     }
     let floor = set.warm_start_floor;
     ws.it.w.fill(0.0);
+    let elastic = ws.layout.y_lo;
     for s in 0..ws.layout.sides {
         let on = ws.on[s];
-        let h = ws.h_side[s];
-        // a side violated at `w = 0` starts as far inside as it is violated, not at the floor
-        let sv = h.abs().max(floor);
+        let (h, z_prev) = (ws.h_side[s], ws.prev_z[s]);
+        let sv = if s >= elastic && h >= 0.0 && z_prev > 1.0 {
+            // an elastic variable at its bound, its dual ≈ its weight: s·z = floor·√z_prev
+            h.max(floor / z_prev.sqrt())
+        } else {
+            // a side violated at `w = 0` starts as far inside as it is violated
+            h.abs().max(floor)
+        };
         ws.it.s[s] = on * sv + (1.0 - on);
         // every product s·z at least `floor`: centred at μ ≈ floor on the inactive sides
-        ws.it.z[s] = on * ws.prev_z[s].max(floor / sv);
+        ws.it.z[s] = on * z_prev.max(floor / sv);
     }
     exact_gw(ws);
     true
