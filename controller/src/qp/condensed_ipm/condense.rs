@@ -190,17 +190,79 @@ fn nominal_chain(ws: &mut IpmWorkspace, qp: &MpcQp) -> Result<(), SingularDynami
             );
         }
     }
-    gram_lower(
-        ws.isa,
-        &mut ws.h,
-        ld,
-        l.nu,
-        &ws.s_nom,
-        ld,
-        &ws.chain_w,
-        l.chain_shape(),
-    );
+    if l.m == 0 {
+        let mut h = std::mem::take(&mut ws.h);
+        nominal_hessian_backward(ws, qp, &mut h);
+        ws.h = h;
+    } else {
+        gram_lower(
+            ws.isa,
+            &mut ws.h,
+            ld,
+            l.nu,
+            &ws.s_nom,
+            ld,
+            &ws.chain_w,
+            l.chain_shape(),
+        );
+    }
     Ok(())
+}
+
+/// Add the nominal chain's state Hessian `Σ_k S_kᵀ W_k S_k` (`W_k = diag(hx_k)`) to the lower
+/// triangle of `h` by a backward recursion instead of the staircase Gram over the `NX·N`
+/// columns of `S̄ᵀ` (`≈ NX·3N³/6` multiply–adds, 0.41 M at N = 32; this is ≈ 0.08 M).
+///
+/// With `u_j` entering `x_j` through `D̄u_{j−1}` and `x_{j+1}` through
+/// `G_j = P̄_j D̄u_{j−1} + B̄u_j`, and the cost-to-go `L_N = W_N`,
+/// `L_j = W_j + P̄_jᵀ L_{j+1} P̄_j`:
+///
+/// ```text
+/// M_j  = W_j D̄u_{j−1} + P̄_jᵀ L_{j+1} G_j            (Σ_{k≥j} Φ(k,j)ᵀ W_k S_{k,j})
+/// H_jj = D̄u_{j−1}ᵀ W_j D̄u_{j−1} + G_jᵀ L_{j+1} G_j
+/// H_ji = M_jᵀ S_{j,i}   (i < j; S_{j,i} the rows of u_i in S̄_jᵀ)
+/// ```
+///
+/// (no `L_{N+1}` and `G_N` terms at `j = N`). Used when `M = 0`; the particles' chains
+/// couple to the nominal's `S̄` and keep the Gram (as does the nominal chain beside them, so
+/// that the risk-averse QPs are condensed exactly as before).
+fn nominal_hessian_backward(ws: &IpmWorkspace, qp: &MpcQp, h: &mut [f64]) {
+    let l = ws.layout;
+    let (d, ld, blk, n) = (&l.dims, l.ld, l.ld * NX, l.n);
+    let mut l_next = MatXX::zeros();
+    for j in (1..=n).rev() {
+        let w = &qp.hx[d.node(0, j)];
+        let du = &ws.du_nom[j - 1];
+        let mut m = MatXU::from_fn(|s, a| w[s] * du[(s, a)]);
+        let mut hjj = du.transpose() * m;
+        if j < n {
+            let p = &ws.p_nom[j];
+            let g: MatXU = p * du + ws.bu_nom[j];
+            let lg: MatXU = l_next * g;
+            m += p.transpose() * lg;
+            hjj += g.transpose() * lg;
+            l_next = MatXX::from_diagonal(w) + p.transpose() * l_next * p;
+        } else {
+            l_next = MatXX::from_diagonal(w);
+        }
+        let r0 = NU * (j - 1);
+        for b in 0..NU {
+            for a in b..NU {
+                h[(r0 + b) * ld + r0 + a] += hjj[(a, b)];
+            }
+        }
+        let s_blk = &ws.s_nom[(j - 1) * blk..j * blk];
+        for c in 0..r0 {
+            let col = &mut h[c * ld + r0..c * ld + r0 + NU];
+            for (a, hv) in col.iter_mut().enumerate() {
+                let mut v = 0.0;
+                for st in 0..NX {
+                    v += m[(st, a)] * s_blk[st * ld + c];
+                }
+                *hv += v;
+            }
+        }
+    }
 }
 
 fn particle_chain(ws: &mut IpmWorkspace, qp: &MpcQp, i: usize) -> Result<(), SingularDynamics> {
@@ -371,6 +433,62 @@ mod tests {
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+
+    /// The backward recursion for the nominal state Hessian equals the staircase Gram.
+    #[test]
+    fn backward_nominal_hessian_matches_the_gram() {
+        let mut s = 11;
+        for n in [1, 2, 5, 9] {
+            let dims = QpDims {
+                horizon: n,
+                particles: 0,
+                node_rows: 1,
+                initial: InitialNode::Fixed,
+            };
+            let mut qp = MpcQp::new(dims).unwrap();
+            for b in qp.dynamics.iter_mut() {
+                let r = |s: &mut u64| MatXX::from_fn(|_, _| 0.3 * lcg(s));
+                *b = DynBlock {
+                    a: -MatXX::identity() + r(&mut s),
+                    c: MatXX::identity() + r(&mut s),
+                    b: MatXU::from_fn(|_, _| lcg(&mut s)),
+                    d: MatXU::from_fn(|_, _| lcg(&mut s)),
+                    bn: MatXX::zeros(),
+                    dn: MatXX::zeros(),
+                    rhs: VecX::from_fn(|_, _| lcg(&mut s)),
+                };
+            }
+            for hx in qp.hx.iter_mut() {
+                *hx = VecX::from_fn(|_, _| lcg(&mut s) + 0.5);
+            }
+            let mut ws = IpmWorkspace::new(&dims);
+            condense_in_place(&mut ws, &qp).unwrap();
+            let l = ws.layout;
+            let mut gram = vec![0.0; l.ld * l.ld];
+            let shape = l.chain_shape();
+            gram_lower(
+                ws.isa,
+                &mut gram,
+                l.ld,
+                l.nu,
+                &ws.s_nom,
+                l.ld,
+                &ws.chain_w,
+                shape,
+            );
+            let mut back = vec![0.0; l.ld * l.ld];
+            nominal_hessian_backward(&ws, &qp, &mut back);
+            for c in 0..l.nu {
+                for r in c..l.nu {
+                    let (g, b) = (gram[c * l.ld + r], back[c * l.ld + r]);
+                    assert!(
+                        (g - b).abs() <= 1e-12 * g.abs().max(1.0),
+                        "n={n} ({r}, {c}): {g} vs {b}"
+                    );
+                }
+            }
+        }
     }
 
     /// `S w + c` of the last chain condensed equals the forward simulation of its dynamics.
