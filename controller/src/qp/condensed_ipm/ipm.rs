@@ -505,10 +505,16 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
     let floor = set.warm_start_floor;
     ws.it.w.fill(0.0);
     let elastic = ws.layout.y_lo;
+    // The two rules below are the nominal QP's (M = 0). The risk-averse QPs keep the margins
+    // `s = max(h, floor)`: with the rules their closed loop changed, one wet demo run of three
+    // spinning in turn 2 (docs/mpc.md, "Warm start of the condensed IPM").
+    let nominal = ws.layout.m == 0;
     for s in 0..ws.layout.sides {
         let on = ws.on[s];
         let (h, z_prev) = (ws.h_side[s], ws.prev_z[s]);
-        let sv = if s >= elastic && h >= 0.0 && z_prev > 1.0 {
+        let sv = if !nominal {
+            h.max(floor)
+        } else if s >= elastic && h >= 0.0 && z_prev > 1.0 {
             // an elastic variable at its bound, its dual ≈ its weight: s·z = floor·√z_prev
             h.max(floor / z_prev.sqrt())
         } else {
