@@ -9,15 +9,12 @@
 //! states, plans and racing resume. The runs share the machine's two cores, so they run one
 //! at a time (≈ 10–30 s of wall time each).
 
-use std::sync::Mutex;
+mod common;
 
 use ramp::cmd::stack::{Args, StackSummary, run_stack};
 
 /// The actuator's expiry threshold [ns].
 const EXPIRE_NS: f64 = 400e6;
-
-/// One stack at a time: each is four real-time processes.
-static STACK: Mutex<()> = Mutex::new(());
 
 fn run(name: &str, restart_after_s: Option<f64>, max_time_s: f64) -> StackSummary {
     run_killing("controller", name, restart_after_s, max_time_s)
@@ -29,31 +26,14 @@ fn run_killing(
     restart_after_s: Option<f64>,
     max_time_s: f64,
 ) -> StackSummary {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
-    let bin_dir = ramp_tests::stack_bin_dir();
-    let report_dir = std::env::temp_dir().join(format!("ramp-{name}-test-{}", std::process::id()));
+    let _one = common::STACK.lock().unwrap_or_else(|e| e.into_inner());
     let args = Args {
-        scenario: "dry".to_owned(),
-        controller: "nominal".to_owned(),
-        laps: 1,
-        start_s: 550.0,
-        rate_hz: None,
-        backend: "condensed-ipm".to_owned(),
-        max_time_s,
-        report_dir: report_dir.clone(),
-        bin_dir: Some(bin_dir),
-        service_prefix: Some(format!("ramp-test/{}/{name}", std::process::id())),
-        iceoryx2_prefix: "ramp_test_".to_owned(),
-        pin: false,
-        rt: false,
-        compare_lockstep: false,
-        json: None,
-        vehicle: Default::default(),
         kill: process.into(),
         kill_after_s: Some(2.0),
         restart_after_s,
-        faults: None,
+        ..common::nominal_dry_lap(name, max_time_s)
     };
+    let report_dir = args.report_dir.clone();
     let summary = run_stack(&args).expect("the stack runs");
     ramp::cmd::stack::print_summary(&summary);
     let _ = std::fs::remove_dir_all(&report_dir);

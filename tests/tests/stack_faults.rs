@@ -4,13 +4,11 @@
 //! lap from 30 m before the line, each ≈ 25 s of wall time, one stack at a time. The windows
 //! start on the main straight, 60 m after the line (the first crossing of s = 60 m).
 
+mod common;
+
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 use ramp::cmd::stack::{Args, PROCESSES, StackSummary, run_stack};
-
-/// One stack at a time: each is four real-time processes.
-static STACK: Mutex<()> = Mutex::new(());
 
 fn fault_file(name: &str, text: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ramp-stack-faults-{}", std::process::id()));
@@ -21,31 +19,12 @@ fn fault_file(name: &str, text: &str) -> PathBuf {
 }
 
 fn run(name: &str, faults: &str) -> StackSummary {
-    let _one = STACK.lock().unwrap_or_else(|e| e.into_inner());
-    let bin_dir = ramp_tests::stack_bin_dir();
-    let report_dir = std::env::temp_dir().join(format!("ramp-{name}-test-{}", std::process::id()));
+    let _one = common::STACK.lock().unwrap_or_else(|e| e.into_inner());
     let args = Args {
-        scenario: "dry".to_owned(),
-        controller: "nominal".to_owned(),
-        laps: 1,
-        start_s: 550.0,
-        rate_hz: None,
-        backend: "condensed-ipm".to_owned(),
-        max_time_s: 40.0,
-        report_dir: report_dir.clone(),
-        bin_dir: Some(bin_dir),
-        service_prefix: Some(format!("ramp-test/{}/{name}", std::process::id())),
-        iceoryx2_prefix: "ramp_test_".to_owned(),
-        pin: false,
-        rt: false,
-        compare_lockstep: false,
-        json: None,
-        vehicle: Default::default(),
-        kill: "controller".into(),
-        kill_after_s: None,
-        restart_after_s: None,
         faults: Some(fault_file(name, faults)),
+        ..common::nominal_dry_lap(name, 40.0)
     };
+    let report_dir = args.report_dir.clone();
     let summary = run_stack(&args).expect("the stack runs");
     ramp::cmd::stack::print_summary(&summary);
     let _ = std::fs::remove_dir_all(&report_dir);
@@ -177,29 +156,14 @@ fn a_200_ms_stall_leaves_the_plan_stale_but_never_expired() {
 
 #[test]
 fn a_bad_fault_plan_stops_ramp_stack_before_any_process_starts() {
-    let report_dir = std::env::temp_dir().join(format!("ramp-bad-faults-{}", std::process::id()));
+    // No binaries at all: the plan must be refused before any process is looked for.
     let args = Args {
-        scenario: "dry".to_owned(),
-        controller: "nominal".to_owned(),
-        laps: 1,
-        start_s: 550.0,
-        rate_hz: None,
-        backend: "condensed-ipm".to_owned(),
-        max_time_s: 40.0,
-        report_dir: report_dir.clone(),
         bin_dir: Some(std::env::temp_dir()),
         service_prefix: None,
-        iceoryx2_prefix: "ramp_test_".to_owned(),
-        pin: false,
-        rt: false,
-        compare_lockstep: false,
-        json: None,
-        vehicle: Default::default(),
-        kill: "controller".into(),
-        kill_after_s: None,
-        restart_after_s: None,
         faults: Some(fault_file("bad", "[controller]\ndrop_probability = 1.5\n")),
+        ..common::nominal_dry_lap("bad-faults", 40.0)
     };
+    let report_dir = args.report_dir.clone();
     let e = format!("{:#}", run_stack(&args).unwrap_err());
     assert!(
         e.contains("--faults")

@@ -4,34 +4,14 @@
 //! the line), the processes are stopped with SIGTERM, and each wrote its latency report.
 //! About 25 s of wall time.
 
-use ramp::cmd::stack::{Args, PROCESSES, run_stack};
+mod common;
+
+use ramp::cmd::stack::{PROCESSES, run_stack};
 
 #[test]
 fn nominal_dry_lap_over_iceoryx2_with_a_report_from_every_process() {
-    let bin_dir = ramp_tests::stack_bin_dir();
-    let report_dir = std::env::temp_dir().join(format!("ramp-stack-test-{}", std::process::id()));
-    let args = Args {
-        scenario: "dry".to_owned(),
-        controller: "nominal".to_owned(),
-        laps: 1,
-        start_s: 550.0,
-        rate_hz: None,
-        backend: "condensed-ipm".to_owned(),
-        max_time_s: 40.0,
-        report_dir: report_dir.clone(),
-        bin_dir: Some(bin_dir),
-        service_prefix: Some(format!("ramp-test/{}/stack", std::process::id())),
-        iceoryx2_prefix: "ramp_test_".to_owned(),
-        pin: false,
-        rt: false,
-        compare_lockstep: false,
-        json: None,
-        vehicle: Default::default(),
-        kill: "controller".into(),
-        kill_after_s: None,
-        restart_after_s: None,
-        faults: None,
-    };
+    let args = common::nominal_dry_lap("stack", 40.0);
+    let report_dir = args.report_dir.clone();
     let summary = run_stack(&args).expect("the stack runs");
     ramp::cmd::stack::print_summary(&summary);
     assert!(summary.completed, "lap not completed: {:?}", summary.run);

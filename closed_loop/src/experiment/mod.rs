@@ -41,7 +41,9 @@ pub struct ControllerConfig {
 }
 
 impl ControllerConfig {
-    /// The paper's controller `kind` at its default rate, labelled by its name.
+    /// The paper's controller `kind` with ramp's defaults for it ([`ControllerSpec::new`]: the
+    /// risk-averse MPC's include the changes that reproduce the paper's result) at the
+    /// paper's rate, labelled by its name.
     pub fn paper(kind: ControllerKind) -> Self {
         Self {
             label: kind.name().to_owned(),
