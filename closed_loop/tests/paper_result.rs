@@ -2,35 +2,25 @@
 //! spins the car and the risk-averse MPC brings it home; in the dry both complete the lap and
 //! the nominal is faster. Deterministic: no perturbation, no INS noise, a fixed compute delay.
 
+use closed_loop::experiment::Lab;
 use closed_loop::{
     ControllerKind, ControllerSpec, Outcome, RunResult, RunSpec, World, controllers, run,
 };
-use controller::reference::ReferenceFile;
+use model::VehicleConfig;
 use model::scenario::Scenario;
-use model::{TireSets, VehicleConfig};
 
 /// One flying lap (after the out-lap, which crosses the wet patch too) of `kind`, with its
 /// default settings at its paper rate, on the scenario `name`.
 fn race(kind: ControllerKind, name: &str) -> (World, RunResult) {
-    let vehicle = VehicleConfig::builtin();
-    let tires = TireSets::builtin();
+    let lab = Lab::builtin(VehicleConfig::builtin()).unwrap();
     let spec = ControllerSpec::new(kind);
-    let file = ReferenceFile::builtin();
-    let reference = file
-        .reference("builtin", spec.mpc.planning_margin_m)
-        .unwrap();
-    let world = World::new(
-        vehicle,
-        tires.nominal,
-        reference.clone(),
-        file.path("builtin").unwrap(),
-    );
-    let mut planner = controllers::build(&spec, &vehicle, &tires, &reference).unwrap();
-    let scenario = Scenario::resolve(name, world.track.lap_length()).unwrap();
+    let reference = lab.reference(spec.mpc.planning_margin_m).unwrap();
+    let mut planner = controllers::build(&spec, &lab.vehicle, &lab.tires, &reference).unwrap();
+    let scenario = Scenario::resolve(name, lab.world.track.lap_length()).unwrap();
     let mut run_spec = RunSpec::new(scenario, 1, kind.default_rate_hz());
     run_spec.trace_every_ms = 0;
-    let result = run(&world, &run_spec, planner.as_mut()).unwrap();
-    (world, result)
+    let result = run(&lab.world, &run_spec, planner.as_mut()).unwrap();
+    (lab.world, result)
 }
 
 /// The lap is completed on track, without a spin.

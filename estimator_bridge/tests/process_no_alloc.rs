@@ -24,6 +24,33 @@ use tracing_subscriber::layer::SubscriberExt;
 #[global_allocator]
 static GLOBAL: alloc_counter::Counting = alloc_counter::Counting;
 
+/// The harness's ports: the INS publisher and its notifier (the plant's side), the state
+/// subscriber (the controller's side).
+fn harness_ports(
+    harness: &ipc::IpcNode,
+    names: &ServiceNames,
+) -> (ipc::Pub<InsSample>, ipc::Notifier, ipc::Sub<VehicleState>) {
+    let ins_pub = names
+        .open_or_create::<InsSample, _>(harness)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let ins_notify = ipc::open_event(harness, names, ServiceKind::Ins)
+        .unwrap()
+        .notifier_builder()
+        .create()
+        .unwrap();
+    let state_sub = names
+        .open_or_create::<VehicleState, _>(harness)
+        .unwrap()
+        .subscriber_builder()
+        .buffer_size(8)
+        .create()
+        .unwrap();
+    (ins_pub, ins_notify, state_sub)
+}
+
 #[test]
 fn estimator_loop_allocates_only_iceoryx2_loans() {
     let config = ipc::config("ramp_test_").unwrap();
@@ -43,24 +70,7 @@ fn estimator_loop_allocates_only_iceoryx2_loans() {
         Arc::clone(&hist),
     )
     .unwrap();
-    let ins_pub = names
-        .open_or_create::<InsSample, _>(&harness)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let ins_notify = ipc::open_event(&harness, &names, ServiceKind::Ins)
-        .unwrap()
-        .notifier_builder()
-        .create()
-        .unwrap();
-    let state_sub = names
-        .open_or_create::<VehicleState, _>(&harness)
-        .unwrap()
-        .subscriber_builder()
-        .buffer_size(8)
-        .create()
-        .unwrap();
+    let (ins_pub, ins_notify, state_sub) = harness_ports(&harness, &names);
 
     let subscriber = tracing_subscriber::registry().with(SpanLatencyLayer::new(Arc::clone(&hist)));
     tracing::subscriber::with_default(subscriber, || {
@@ -150,24 +160,7 @@ fn estimator_loop_with_ins_faults_allocates_only_iceoryx2_loans() {
     )
     .unwrap()
     .with_faults(Injector::new(&plan, lap).unwrap());
-    let ins_pub = names
-        .open_or_create::<InsSample, _>(&harness)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let ins_notify = ipc::open_event(&harness, &names, ServiceKind::Ins)
-        .unwrap()
-        .notifier_builder()
-        .create()
-        .unwrap();
-    let state_sub = names
-        .open_or_create::<VehicleState, _>(&harness)
-        .unwrap()
-        .subscriber_builder()
-        .buffer_size(8)
-        .create()
-        .unwrap();
+    let (ins_pub, ins_notify, state_sub) = harness_ports(&harness, &names);
 
     let subscriber = tracing_subscriber::registry().with(SpanLatencyLayer::new(Arc::clone(&hist)));
     tracing::subscriber::with_default(subscriber, || {
