@@ -504,16 +504,19 @@ impl Actuator {
 /// `plan` must have passed [`Plan::validate`] (`n_nodes ≥ 2`, finite `ds_m > 0`); `s` must be
 /// finite.
 pub fn control_at(plan: &Plan, s: f64) -> [f64; CONTROL_DIM] {
+    row_at(plan, &plan.controls, s)
+}
+
+/// Row `rows` (the plan's controls or states) of `plan` at `s` (m), interpolated linearly
+/// between the nodes and held beyond the ends.
+pub(crate) fn row_at<const D: usize>(plan: &Plan, rows: &[[f64; D]], s: f64) -> [f64; D] {
     let n = plan.nodes();
-    debug_assert!(
-        n >= 2 && plan.ds_m > 0.0,
-        "control_at on an unvalidated plan"
-    );
+    debug_assert!(n >= 2 && plan.ds_m > 0.0, "row_at on an unvalidated plan");
     let last = (n - 1) as f64;
     let p = ((s - plan.s0_m) / plan.ds_m).clamp(0.0, last);
     let k = (p.floor() as usize).min(n - 2);
     let w = p - k as f64;
-    let (a, b) = (&plan.controls[k], &plan.controls[k + 1]);
+    let (a, b) = (&rows[k], &rows[k + 1]);
     core::array::from_fn(|i| a[i] * (1.0 - w) + b[i] * w)
 }
 

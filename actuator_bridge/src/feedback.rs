@@ -56,10 +56,5 @@ pub fn correction(
 /// The predicted states of `plan` at arc length `s` (m), interpolated linearly between the
 /// nodes and held beyond the ends, as [`control_at`](crate::control_at) does the controls.
 pub fn state_at(plan: &Plan, s: f64) -> [f64; STATE_DIM] {
-    let n = plan.nodes();
-    let p = ((s - plan.s0_m) / plan.ds_m).clamp(0.0, (n - 1) as f64);
-    let k = (p.floor() as usize).min(n - 2);
-    let w = p - k as f64;
-    let (a, b) = (&plan.states[k], &plan.states[k + 1]);
-    core::array::from_fn(|i| a[i] * (1.0 - w) + b[i] * w)
+    crate::actuator::row_at(plan, &plan.states, s)
 }
