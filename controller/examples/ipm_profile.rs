@@ -38,6 +38,7 @@ fn main() {
     };
     let set = CondensedIpmSettings {
         centrality_correctors: cc,
+        centrality_correctors_nominal: cc,
         isa,
         warm_start: warm,
         warm_start_floor: std::env::var("FLOOR")

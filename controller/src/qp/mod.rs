@@ -282,7 +282,7 @@ impl MpcQp {
 
     /// Whether every number in the problem is a number (bounds may be infinite).
     pub fn is_finite(&self) -> bool {
-        let fin = |s: &[f64]| s.iter().all(|v| v.is_finite());
+        let fin = all_finite;
         let no_nan = |s: &[f64]| s.iter().all(|v| !v.is_nan());
         self.dynamics.iter().all(|d| {
             fin(d.a.as_slice())
@@ -323,6 +323,16 @@ impl MpcQp {
                     && fin(&c.y_lo)
             })
     }
+}
+
+/// Whether every value is finite, without a branch per value: the check runs on every QP of
+/// the real-time loop, and `iter().all(f64::is_finite)` stops to test each one (a few percent
+/// of the nominal QP's solve).
+fn all_finite(s: &[f64]) -> bool {
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    // a value is not finite exactly when its exponent bits are all set
+    !s.iter()
+        .fold(false, |bad, v| bad | (v.to_bits() & EXPONENT == EXPONENT))
 }
 
 /// A QP solution: the steps and the multipliers, laid out like [`MpcQp`].
@@ -459,4 +469,31 @@ pub trait QpBackend {
 
     /// A short name for reports.
     fn name(&self) -> &'static str;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_flags_every_non_finite_value_at_every_position() {
+        let finite = [
+            1.0,
+            -0.0,
+            f64::MAX,
+            -f64::MAX,
+            f64::MIN_POSITIVE,
+            5e-324,
+            3.5,
+        ];
+        assert!(all_finite(&finite));
+        assert!(all_finite(&[]));
+        for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in 0..finite.len() {
+                let mut v = finite;
+                v[at] = bad;
+                assert!(!all_finite(&v), "{bad} at {at} not caught");
+            }
+        }
+    }
 }

@@ -544,6 +544,11 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
             set.reduced_tol_gap_rel,
         )
     };
+    let correctors = if ws.layout.m == 0 {
+        set.centrality_correctors_nominal
+    } else {
+        set.centrality_correctors
+    };
     let mut aff = std::mem::take(&mut ws.aff);
     let mut dir = std::mem::take(&mut ws.dir);
     let mut iter = 0;
@@ -612,14 +617,7 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
         }
         newton(ws, &mut dir, true, false);
         let mut alpha = step_length(ws, &dir);
-        alpha = centrality_correctors(
-            ws,
-            &mut dir,
-            &mut aff,
-            alpha,
-            sigma * m.mu,
-            set.centrality_correctors,
-        );
+        alpha = centrality_correctors(ws, &mut dir, &mut aff, alpha, sigma * m.mu, correctors);
         if ws.stiff {
             ws.stats.stiff_iterations += 1;
             repair(

@@ -69,6 +69,10 @@ pub struct CondensedIpmSettings {
     /// Most Gondzio centrality correctors per iteration (each one more solve with the same
     /// factorization; kept only while it lengthens the step).
     pub centrality_correctors: u32,
+    /// The same for the nominal QP (M = 0), whose factorization is cheap: there a corrector
+    /// costs about what the iteration it saves does (docs/mpc.md, "Warm start of the
+    /// condensed IPM").
+    pub centrality_correctors_nominal: u32,
     /// Most iterative-refinement steps of an iteration's final direction when the weights are
     /// stiff (each about a tenth of an iteration's work; taken only while the dual-residual
     /// block is off by more than `0.1·tol_feas`).
@@ -99,6 +103,7 @@ impl Default for CondensedIpmSettings {
             step_fraction: 0.99,
             regularization: 1e-11,
             centrality_correctors: 4,
+            centrality_correctors_nominal: 0,
             refine_steps: 3,
             warm_start: true,
             warm_start_floor: 1e-2,
