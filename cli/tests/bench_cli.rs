@@ -29,4 +29,53 @@ fn bad_bench_arguments_are_clear_errors() {
     assert!(!ok && err.contains("M must be in 1..=200"), "{err}");
     let (ok, err) = ramp_bench(&["--controller", "risk-averse", "--shadow", "--rate-hz", "30"]);
     assert!(!ok && err.contains("must divide 100 Hz"), "{err}");
+    let (ok, err) = ramp_bench(&["--backend", "condensed-ipm,qpoases"]);
+    assert!(!ok && err.contains("unknown QP backend `qpoases`"), "{err}");
+    let (ok, err) = ramp_bench(&[
+        "--controller",
+        "risk-averse",
+        "--backend",
+        "condensed-ipm,clarabel",
+        "--samples-sweep",
+        "5",
+    ]);
+    assert!(
+        !ok && err.contains("--samples-sweep takes one --backend"),
+        "{err}"
+    );
+}
+
+/// Both backends side by side plan on the same states: the same driver, so the same number
+/// of shadow ticks, each backend named in its own report.
+#[test]
+fn both_backends_run_side_by_side_on_the_same_states() {
+    let o = Command::new(env!("CARGO_BIN_EXE_ramp"))
+        .args([
+            "bench",
+            "--controller",
+            "nominal",
+            "--backend",
+            "condensed-ipm,clarabel",
+            "--rate-hz",
+            "20",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let reports: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let reports = reports.as_array().expect("one report per backend");
+    let field = |r: &serde_json::Value, f: &str| r[f].clone();
+    assert_eq!(reports.len(), 2);
+    assert_eq!(field(&reports[0], "backend"), "condensed-ipm");
+    assert_eq!(field(&reports[1], "backend"), "clarabel");
+    for r in reports {
+        assert_eq!(field(r, "shadow"), true);
+        assert_eq!(field(r, "outcome"), "completed");
+        assert_eq!(field(r, "ticks"), field(&reports[0], "ticks"));
+        // both solve every QP of the lap: every tick of either planner is fresh
+        assert_eq!(field(r, "fresh_ticks"), field(r, "ticks"));
+    }
+    let ticks = field(&reports[0], "ticks").as_u64().unwrap();
+    assert!((400..800).contains(&ticks), "{ticks} shadow ticks at 20 Hz");
 }

@@ -33,9 +33,10 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// QP backend: condensed-ipm (default) or clarabel.
-    #[arg(long, default_value = "condensed-ipm")]
-    pub backend: String,
+    /// QP backend: condensed-ipm (default) or clarabel; both, comma-separated
+    /// (`condensed-ipm,clarabel`), run them side by side in shadow mode on the same states.
+    #[arg(long, value_delimiter = ',', default_value = "condensed-ipm")]
+    pub backend: Vec<String>,
     /// Shadow mode: the nominal MPC drives the car at 100 Hz and the controller under test
     /// plans on the same states at its own rate, measured but not applied — a whole lap of
     /// realistic states whatever that controller would do with them.
@@ -94,7 +95,10 @@ pub struct Report {
 /// Run the benchmark and return its report.
 pub fn measure(args: &Args) -> anyhow::Result<Report> {
     let kind: ControllerKind = args.controller.parse()?;
-    let backend: BackendKind = args.backend.parse()?;
+    let [backend] = args.backend.as_slice() else {
+        anyhow::bail!("measure runs one backend; `side_by_side` runs several");
+    };
+    let backend: BackendKind = backend.parse()?;
     let lab = Lab::builtin(args.vehicle.load()?)?;
     let world = &lab.world;
     let mut spec = ControllerSpec::new(kind);
@@ -164,8 +168,9 @@ fn shadow(
         every >= 1.0 && (DRIVER_RATE_HZ / every - rate).abs() < 1e-9,
         "in shadow mode the rate must divide {DRIVER_RATE_HZ} Hz (e.g. 20, 50 or 100 Hz)"
     );
-    let mut driver_spec = ControllerSpec::new(ControllerKind::Nominal);
-    driver_spec.backend = spec.backend;
+    // The driver is always the default nominal MPC, whatever backend is measured, so that
+    // every backend plans on the same states.
+    let driver_spec = ControllerSpec::new(ControllerKind::Nominal);
     let reference = lab.reference(driver_spec.mpc.planning_margin_m)?;
     let driver = controllers::build(&driver_spec, &lab.vehicle, &lab.tires, &reference)
         .context("building the nominal driver")?;
@@ -211,6 +216,114 @@ fn shadow(
             / iters.len().max(1) as f64,
         qp_iterations_max: iters.iter().copied().max().unwrap_or(0),
     })
+}
+
+/// Every backend of `args.backend` in shadow mode, one lap each behind the same driver: the
+/// driver's trajectory does not depend on the planner it carries, so each backend plans on
+/// the same states (`ticks` and the shadow planner's `fresh_ticks` differ only by what the
+/// backends themselves do).
+pub fn side_by_side(args: &Args) -> anyhow::Result<Vec<Report>> {
+    anyhow::ensure!(
+        args.samples_sweep.is_empty(),
+        "--samples-sweep takes one --backend"
+    );
+    anyhow::ensure!(
+        args.dump_states.is_none(),
+        "--dump-states takes one --backend"
+    );
+    for b in &args.backend {
+        b.parse::<BackendKind>()?;
+    }
+    let mut out = Vec::new();
+    for b in &args.backend {
+        eprintln!("backend {b} ...");
+        let one = Args {
+            backend: vec![b.clone()],
+            shadow: true,
+            samples_sweep: Vec::new(),
+            dump_states: None,
+            controller: args.controller.clone(),
+            scenario: args.scenario.clone(),
+            out: args.out.clone(),
+            vehicle: args.vehicle.clone(),
+            ..*args
+        };
+        out.push(measure(&one)?);
+    }
+    Ok(out)
+}
+
+/// One stage's percentiles of a report.
+type Stage = fn(&Report) -> Percentiles;
+
+fn print_side_by_side(args: &Args, reports: &[Report]) {
+    let Some(first) = reports.first() else {
+        return;
+    };
+    println!(
+        "{} MPC (M = {}, N = {}, {} SQP iteration(s) a tick, {} thread(s)) at {} Hz in shadow mode (the nominal MPC drove), {} lap(s) {}, {} ticks on the same states",
+        first.controller,
+        first.samples,
+        first.horizon,
+        first.iterations_per_tick,
+        first.threads,
+        first.rate_hz,
+        args.laps,
+        first.scenario,
+        first.ticks
+    );
+    let mut head = format!("{:<14}", "stage [ms]");
+    for r in reports {
+        head += &format!(" {:>26}", format!("{} p50 / p99 / max", r.backend));
+    }
+    if reports.len() == 2 {
+        head += &format!(" {:>16}", "ratio p50 / p99");
+    }
+    println!("{head}");
+    let stages: [(&str, Stage); 4] = [
+        ("tick", |r| r.tick),
+        ("linearize", |r| r.linearize),
+        ("QP solve", |r| r.qp_solve),
+        ("line search", |r| r.line_search),
+    ];
+    for (name, stage) in stages {
+        let mut line = format!("{name:<14}");
+        for r in reports {
+            let p = stage(r);
+            line += &format!(
+                " {:>26}",
+                format!("{:.3} / {:.3} / {:.3}", p.p50_ms, p.p99_ms, p.max_ms)
+            );
+        }
+        if let [a, b] = reports {
+            let (pa, pb) = (stage(a), stage(b));
+            line += &format!(
+                " {:>16}",
+                format!(
+                    "{:.1} / {:.1}",
+                    pb.p50_ms / pa.p50_ms,
+                    pb.p99_ms / pa.p99_ms
+                )
+            );
+        }
+        println!("{line}");
+    }
+    let mut line = format!("{:<14}", "QP iterations");
+    for r in reports {
+        line += &format!(
+            " {:>26}",
+            format!(
+                "mean {:.1}, max {}",
+                r.qp_iterations_mean, r.qp_iterations_max
+            )
+        );
+    }
+    println!("{line}");
+    let mut line = format!("{:<14}", "fresh ticks");
+    for r in reports {
+        line += &format!(" {:>26}", format!("{} of {}", r.fresh_ticks, r.ticks));
+    }
+    println!("{line}");
 }
 
 /// Latency against M: one shadow-mode lap per sample count.
@@ -296,6 +409,15 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
 }
 
 pub fn run_cmd(args: Args) -> anyhow::Result<()> {
+    if args.backend.len() > 1 {
+        let reports = side_by_side(&args)?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&reports)?);
+        } else {
+            print_side_by_side(&args, &reports);
+        }
+        return Ok(());
+    }
     if !args.samples_sweep.is_empty() {
         let reports = sweep_samples(&args)?;
         return write_sweep(&args, &reports);
