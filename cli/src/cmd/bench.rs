@@ -274,7 +274,7 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
     );
     let mut head = format!("{:<14}", "stage [ms]");
     for r in reports {
-        head += &format!(" {:>26}", format!("{} p50 / p99 / max", r.backend));
+        head += &format!(" {:>28}", format!("{} p50 / p99 / max", r.backend));
     }
     if reports.len() == 2 {
         head += &format!(" {:>16}", "ratio p50 / p99");
@@ -291,7 +291,7 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
         for r in reports {
             let p = stage(r);
             line += &format!(
-                " {:>26}",
+                " {:>28}",
                 format!("{:.3} / {:.3} / {:.3}", p.p50_ms, p.p99_ms, p.max_ms)
             );
         }
@@ -311,7 +311,7 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
     let mut line = format!("{:<14}", "QP iterations");
     for r in reports {
         line += &format!(
-            " {:>26}",
+            " {:>28}",
             format!(
                 "mean {:.1}, max {}",
                 r.qp_iterations_mean, r.qp_iterations_max
@@ -321,7 +321,7 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
     println!("{line}");
     let mut line = format!("{:<14}", "fresh ticks");
     for r in reports {
-        line += &format!(" {:>26}", format!("{} of {}", r.fresh_ticks, r.ticks));
+        line += &format!(" {:>28}", format!("{} of {}", r.fresh_ticks, r.ticks));
     }
     println!("{line}");
 }
@@ -387,7 +387,7 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
         reports.iter().map(|r| (r.samples as f64, f(r))).collect()
     };
     let chart = LineChart::new(format!(
-        "risk-averse MPC tick against M (N = {}, {}, {} SQP iteration(s), shadow mode, {} thread(s))",
+        "risk-averse tick against M: N = {}, {}, {} SQP it. a tick, {} thread(s)",
         reports.first().map_or(0, |r| r.horizon),
         reports.first().map_or("", |r| r.backend.as_str()),
         reports.first().map_or(0, |r| r.iterations_per_tick),
