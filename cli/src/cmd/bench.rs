@@ -272,10 +272,13 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
         first.scenario,
         first.ticks
     );
-    let mut head = format!("{:<14}", "stage [ms]");
-    for r in reports {
-        head += &format!(" {:>28}", format!("{} p50 / p99 / max", r.backend));
-    }
+    // a label, then one cell per backend
+    let row = |label: &str, cell: &dyn Fn(&Report) -> String| {
+        reports.iter().fold(format!("{label:<14}"), |line, r| {
+            line + &format!(" {:>28}", cell(r))
+        })
+    };
+    let mut head = row("stage [ms]", &|r| format!("{} p50 / p99 / max", r.backend));
     if reports.len() == 2 {
         head += &format!(" {:>16}", "ratio p50 / p99");
     }
@@ -287,43 +290,35 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
         ("line search", |r| r.line_search),
     ];
     for (name, stage) in stages {
-        let mut line = format!("{name:<14}");
-        for r in reports {
+        let mut line = row(name, &|r| {
             let p = stage(r);
-            line += &format!(
-                " {:>28}",
-                format!("{:.3} / {:.3} / {:.3}", p.p50_ms, p.p99_ms, p.max_ms)
-            );
-        }
+            format!("{:.3} / {:.3} / {:.3}", p.p50_ms, p.p99_ms, p.max_ms)
+        });
         if let [a, b] = reports {
             let (pa, pb) = (stage(a), stage(b));
-            line += &format!(
-                " {:>16}",
-                format!(
-                    "{:.1} / {:.1}",
-                    pb.p50_ms / pa.p50_ms,
-                    pb.p99_ms / pa.p99_ms
-                )
+            let ratio = format!(
+                "{:.1} / {:.1}",
+                pb.p50_ms / pa.p50_ms,
+                pb.p99_ms / pa.p99_ms
             );
+            line += &format!(" {ratio:>16}");
         }
         println!("{line}");
     }
-    let mut line = format!("{:<14}", "QP iterations");
-    for r in reports {
-        line += &format!(
-            " {:>28}",
-            format!(
-                "mean {:.1}, max {}",
-                r.qp_iterations_mean, r.qp_iterations_max
-            )
-        );
-    }
-    println!("{line}");
-    let mut line = format!("{:<14}", "fresh ticks");
-    for r in reports {
-        line += &format!(" {:>28}", format!("{} of {}", r.fresh_ticks, r.ticks));
-    }
-    println!("{line}");
+    println!(
+        "{}",
+        row("QP iterations", &|r| format!(
+            "mean {:.1}, max {}",
+            r.qp_iterations_mean, r.qp_iterations_max
+        ))
+    );
+    println!(
+        "{}",
+        row("fresh ticks", &|r| format!(
+            "{} of {}",
+            r.fresh_ticks, r.ticks
+        ))
+    );
 }
 
 /// Latency against M: one shadow-mode lap per sample count.
