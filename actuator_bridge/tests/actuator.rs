@@ -15,6 +15,16 @@ fn actuator() -> Actuator {
     Actuator::new(ActuatorSettings::default()).unwrap()
 }
 
+/// An actuator holding a short straight plan received at `t` = 1 s, which ends at s ≈ 112 m,
+/// long before turn 1's apex (s ≈ 215 m); returns it and `t`.
+fn with_short_straight_plan() -> (Actuator, u64) {
+    let mut act = actuator();
+    let t = 1_000 * MS;
+    act.set_plan(&plan(1, t, 100.0, 3.0, 5, |_| [0.0, 0.0, 0.0]), t)
+        .unwrap();
+    (act, t)
+}
+
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * (1.0 + b.abs())
 }
@@ -317,12 +327,8 @@ fn fallback_is_the_safe_stop_engine_off_braking_inside_the_friction_circle() {
 
 #[test]
 fn past_the_plan_the_safe_stop_steers_for_the_curve_and_brakes_for_it() {
-    let mut act = actuator();
+    let (mut act, t) = with_short_straight_plan();
     let veh = act.settings().vehicle;
-    // A short straight plan that ends long before turn 1's apex (s ≈ 215 m).
-    let t = 1_000 * MS;
-    act.set_plan(&plan(1, t, 100.0, 3.0, 5, |_| [0.0, 0.0, 0.0]), t)
-        .unwrap();
     let mut out = ActuatorCommand::default();
     // The blend from the plan's steering begins where the plan ends, and takes 0.5 s.
     let now = t + 2_000 * MS;
@@ -567,11 +573,8 @@ fn flagged_plans_are_tracked_with_their_feedback_law_and_others_are_not() {
 
 #[test]
 fn with_the_estimator_silent_the_stop_dead_reckons_along_the_path_and_steers_for_the_curve() {
-    let mut act = actuator();
+    let (mut act, t) = with_short_straight_plan();
     let veh = act.settings().vehicle;
-    let t = 1_000 * MS;
-    act.set_plan(&plan(1, t, 100.0, 3.0, 5, |_| [0.0, 0.0, 0.0]), t)
-        .unwrap();
     let mut out = ActuatorCommand::default();
     // The last state: 30 m/s at s = 120 m, on the straight before turn 1 (apex ≈ 215 m).
     act.step(t, Some(&state(1, t, 120.0, 30.0, 0.0, 0.0)), &mut out);
