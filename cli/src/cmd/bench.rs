@@ -66,6 +66,25 @@ pub struct Args {
     pub vehicle: VehicleArg,
 }
 
+impl Args {
+    /// One shadow-mode run of these arguments with `backend` and `samples`: what the
+    /// side-by-side and the sample sweep measure per point.
+    fn shadow_point(&self, backend: String, samples: Option<usize>) -> Args {
+        Args {
+            backend: vec![backend],
+            samples,
+            shadow: true,
+            samples_sweep: Vec::new(),
+            dump_states: None,
+            controller: self.controller.clone(),
+            scenario: self.scenario.clone(),
+            out: self.out.clone(),
+            vehicle: self.vehicle.clone(),
+            ..*self
+        }
+    }
+}
+
 /// The benchmark's report.
 #[derive(Debug, Serialize)]
 pub struct Report {
@@ -237,18 +256,7 @@ pub fn side_by_side(args: &Args) -> anyhow::Result<Vec<Report>> {
     let mut out = Vec::new();
     for b in &args.backend {
         eprintln!("backend {b} ...");
-        let one = Args {
-            backend: vec![b.clone()],
-            shadow: true,
-            samples_sweep: Vec::new(),
-            dump_states: None,
-            controller: args.controller.clone(),
-            scenario: args.scenario.clone(),
-            out: args.out.clone(),
-            vehicle: args.vehicle.clone(),
-            ..*args
-        };
-        out.push(measure(&one)?);
+        out.push(measure(&args.shadow_point(b.clone(), args.samples))?);
     }
     Ok(out)
 }
@@ -336,19 +344,10 @@ pub fn sweep_samples(args: &Args) -> anyhow::Result<Vec<Report>> {
             model::MAX_MPC_SAMPLES
         );
         eprintln!("M = {m} ...");
-        let point = Args {
-            samples: Some(m),
-            shadow: true,
-            samples_sweep: Vec::new(),
-            dump_states: None,
-            controller: args.controller.clone(),
-            scenario: args.scenario.clone(),
-            backend: args.backend.clone(),
-            out: args.out.clone(),
-            vehicle: args.vehicle.clone(),
-            ..*args
+        let [backend] = args.backend.as_slice() else {
+            anyhow::bail!("--samples-sweep takes one --backend");
         };
-        out.push(measure(&point)?);
+        out.push(measure(&args.shadow_point(backend.clone(), Some(m)))?);
     }
     Ok(out)
 }
