@@ -179,6 +179,20 @@ pub struct Ocp {
 
 type Dz = DualSVec64<{ NX + NU }>;
 
+/// Largest scaled residual [1] at which a particle's interval counts as solved.
+const NEWTON_TOL: f64 = 1e-9;
+
+/// A particle interval's trapezoidal residual at a candidate `x_{k+1}`.
+#[derive(Clone, Copy, Debug)]
+struct IntervalEval {
+    /// `x_{k+1} − x_k − Δs/2 (x'_k + x'_{k+1})` [state units].
+    f: VecX,
+    /// `x'_{k+1}` [state units per m].
+    xp: [f64; NX],
+    /// Largest scaled residual `|f_r| / scale_r`, infinite when not finite.
+    worst: f64,
+}
+
 /// What a particle's re-simulation reads: the nominal chain and controls it follows, and
 /// the reference (for the curvature at the nodes of an iterate starting at `s0`).
 struct ParticleSim<'a> {
@@ -187,6 +201,10 @@ struct ParticleSim<'a> {
     reference: &'a Reference,
     s0: f64,
     ds: f64,
+    /// At a line-search trial, the node linearizations and saturation slopes of the
+    /// iterate the step starts from (`[dims.node(i, k)]`): their Newton matrices are the
+    /// chord method's (see [`Ocp::simulate_trial_particles_on`]).
+    chord: Option<(&'a [NodeLinearization], &'a [[f64; NU]])>,
 }
 
 impl ParticleSim<'_> {
@@ -406,6 +424,34 @@ impl Ocp {
             reference,
             s0: it.s0,
             ds: self.settings.ds_m,
+            chord: None,
+        };
+        self.simulate_split(&sim, particles, None, worker)
+    }
+
+    /// [`Ocp::simulate_particles_on`] at a line-search trial `trial` of a step from the
+    /// iterate this assembler was last linearized at. Each interval is solved by the chord
+    /// method first: Newton with the iteration matrix of the linearization (the trial is a
+    /// fraction of a QP step away from it), which needs no derivatives and one
+    /// factorization per interval. Where the chord iteration does not contract (a particle
+    /// that starts to slide), the interval falls back to full Newton from where the chord
+    /// left it. Both stop at the same residual tolerance, so the trajectories agree with
+    /// [`Ocp::simulate_particles_on`]'s to that tolerance.
+    pub fn simulate_trial_particles_on(
+        &self,
+        trial: &mut Iterate,
+        reference: &Reference,
+        worker: Option<&Worker>,
+    ) -> usize {
+        let n1 = self.dims.horizon + 1;
+        let (nominal, particles) = trial.x.split_at_mut(n1);
+        let sim = ParticleSim {
+            nominal,
+            u: &trial.u,
+            reference,
+            s0: trial.s0,
+            ds: self.settings.ds_m,
+            chord: Some((&self.nodes, &self.slopes)),
         };
         self.simulate_split(&sim, particles, None, worker)
     }
@@ -493,15 +539,37 @@ impl Ocp {
             // particle's node k, whichever leaves the smaller residual.
             let (xn_k, xn_k1) = (sim.nominal[k], sim.nominal[k + 1]);
             let follow: [f64; NX] = std::array::from_fn(|r| x_k[r] + xn_k1[r] - xn_k[r]);
+            // An own guess that already solves the interval (the accepted line-search trial,
+            // re-simulated at the next iteration) is kept without trying the other.
             let own = x[k + 1];
-            let r_own = self.interval_residual(i, k, sim, &x_k, &xp_k, &own, kappa);
-            let r_follow = self.interval_residual(i, k, sim, &x_k, &xp_k, &follow, kappa);
-            x[k + 1] = if r_own < r_follow { own } else { follow };
+            let e_own = self.interval_eval(i, k, sim, &x_k, &xp_k, &own, kappa);
+            let start = if e_own.worst < NEWTON_TOL {
+                e_own
+            } else {
+                let e_follow = self.interval_eval(i, k, sim, &x_k, &xp_k, &follow, kappa);
+                if e_own.worst < e_follow.worst {
+                    e_own
+                } else {
+                    x[k + 1] = follow;
+                    e_follow
+                }
+            };
             let node = cache.as_mut().map(|c| {
                 c.fresh[k + 1] = true;
                 (&mut c.lin[k + 1], &mut c.slopes[k + 1])
             });
-            let solved = self.solve_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, node);
+            let chord = sim.chord.map(|(lin, slopes)| {
+                let l = self.dims.node(i, k + 1);
+                (&lin[l], &slopes[l])
+            });
+            let solved = match chord {
+                Some(c) if node.is_none() => self
+                    .chord_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, c, start)
+                    .or_else(|| {
+                        self.solve_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, None)
+                    }),
+                _ => self.solve_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, node),
+            };
             match solved {
                 Some(xp) if particle_in_model_range(&x[k + 1]) => xp_k = xp,
                 _ => {
@@ -571,16 +639,34 @@ impl Ocp {
         x: &[f64; NX],
         kappa: f64,
     ) -> f64 {
+        self.interval_eval(i, k, sim, x_k, xp_k, x, kappa).worst
+    }
+
+    /// Particle `i`'s interval `k` evaluated at `x_{k+1} = x` (see [`IntervalEval`]).
+    #[allow(clippy::too_many_arguments)]
+    fn interval_eval(
+        &self,
+        i: usize,
+        k: usize,
+        sim: &ParticleSim<'_>,
+        x_k: &[f64; NX],
+        xp_k: &[f64; NX],
+        x: &[f64; NX],
+        kappa: f64,
+    ) -> IntervalEval {
         let h = 0.5 * self.settings.ds_m;
         let (u, _) = self.particle_control(i, k + 1, x, sim);
         let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], kappa);
-        let worst = (0..NX).fold(0.0_f64, |a, r| {
-            a.max(((x[r] - x_k[r] - h * (xp_k[r] + xp[r])) / self.scale.x[r]).abs())
-        });
-        if worst.is_finite() {
-            worst
-        } else {
-            f64::INFINITY
+        let f = VecX::from_fn(|r, _| x[r] - x_k[r] - h * (xp_k[r] + xp[r]));
+        let worst = (0..NX).fold(0.0_f64, |a, r| a.max((f[r] / self.scale.x[r]).abs()));
+        IntervalEval {
+            f,
+            xp,
+            worst: if worst.is_finite() {
+                worst
+            } else {
+                f64::INFINITY
+            },
         }
     }
 
@@ -601,7 +687,6 @@ impl Ocp {
         kappa: f64,
         node: Option<(&mut NodeLinearization, &mut [f64; NU])>,
     ) -> Option<[f64; NX]> {
-        const TOL: f64 = 1e-9;
         let h = 0.5 * self.settings.ds_m;
         let theta = self.theta[i];
         for _ in 0..16 {
@@ -612,7 +697,7 @@ impl Ocp {
             if !worst.is_finite() {
                 return None;
             }
-            if worst < TOL {
+            if worst < NEWTON_TOL {
                 if let Some((out, out_slope)) = node {
                     (*out, *out_slope) = (lin, slope);
                 }
@@ -632,6 +717,54 @@ impl Ocp {
                 }
                 t *= 0.5;
             }
+        }
+        None
+    }
+
+    /// Solve particle `i`'s interval `k` as [`Ocp::solve_interval`] does, by the chord
+    /// method: the iteration matrix `I − Δs/2 (A − B D K)` is the one of `chord` (a node
+    /// linearization and saturation slopes near the solution), factored once. Returns
+    /// `None`, with `x` at the best point reached, when an iteration does not shrink the residual by the factor `RATE`
+    /// at every iteration: the caller then finishes with full Newton.
+    #[allow(clippy::too_many_arguments)]
+    fn chord_interval(
+        &self,
+        i: usize,
+        k: usize,
+        sim: &ParticleSim<'_>,
+        x_k: &[f64; NX],
+        xp_k: &[f64; NX],
+        x: &mut [f64; NX],
+        kappa: f64,
+        chord: (&NodeLinearization, &[f64; NU]),
+        start: IntervalEval,
+    ) -> Option<[f64; NX]> {
+        const ITERATIONS: usize = 12;
+        // A chord iteration costs about a fifth of a Newton iteration (no derivatives, no
+        // factorization): contracting by less than this, it no longer pays.
+        const RATE: f64 = 0.8;
+        let h = 0.5 * self.settings.ds_m;
+        let (lin, slope) = chord;
+        let d = nalgebra::Matrix3::from_diagonal(&VecU::from(*slope));
+        let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
+        let lu = jac.lu();
+        let mut e = start;
+        for _ in 0..ITERATIONS {
+            if e.worst < NEWTON_TOL {
+                return Some(e.xp);
+            }
+            if !e.worst.is_finite() {
+                return None;
+            }
+            let step = lu.solve(&e.f)?;
+            let x0 = *x;
+            *x = std::array::from_fn(|r| x0[r] - step[r]);
+            let next = self.interval_eval(i, k, sim, x_k, xp_k, x, kappa);
+            if next.worst >= RATE * e.worst {
+                *x = x0;
+                return None;
+            }
+            e = next;
         }
         None
     }
@@ -660,6 +793,7 @@ impl Ocp {
             reference,
             s0: it.s0,
             ds: self.settings.ds_m,
+            chord: None,
         };
         let cache = (&mut nodes[n1..], &mut slopes[n1..], &mut fresh[n1..]);
         let lost = self.simulate_split(&sim, particles, Some(cache), worker);

@@ -256,8 +256,11 @@ impl<B: QpBackend> Sqp<B> {
         for attempt in 0..=self.settings.max_backtracks {
             ocp.apply_step(it, &self.sol, alpha, &mut self.trial);
             if shoot {
-                lost = ocp.simulate_particles_on(&mut self.trial, reference, self.worker.as_ref())
-                    as u32;
+                lost = ocp.simulate_trial_particles_on(
+                    &mut self.trial,
+                    reference,
+                    self.worker.as_ref(),
+                ) as u32;
                 ocp.settle_risk_variables(&mut self.trial, reference);
             }
             eval = ocp.evaluate(&self.trial, reference);

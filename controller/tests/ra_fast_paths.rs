@@ -1,12 +1,14 @@
-//! The risk-averse tick's fast paths compute exactly what the plain ones do: two threads plan
-//! bit-identically to one, and the fused shoot-and-linearize gives the iterate and the QP of
-//! simulate → settle → linearize, bit for bit.
+//! The risk-averse tick's fast paths compute what the plain ones do: two threads plan
+//! bit-identically to one, the fused shoot-and-linearize gives the iterate and the QP of
+//! simulate → settle → linearize, bit for bit, and the line-search trials' chord simulation
+//! finds full Newton's particles to the Newton tolerance.
 
 mod mpc_support;
 
 use controller::ocp::{Iterate, Ocp};
 use controller::planner::Planner;
-use controller::qp::{MpcQp, VecX};
+use controller::qp::condensed_ipm::CondensedIpm;
+use controller::qp::{MpcQp, QpBackend, QpSolution, VecX};
 use controller::reference::Reference;
 use controller::rti::Plan;
 use controller::settings::MpcSettings;
@@ -136,5 +138,54 @@ fn shoot_and_linearize_is_simulate_settle_linearize() {
         let lost_2 = two.shoot_and_linearize(&mut it_2, &reference, &mut qp_2, Some(&worker));
         assert_eq!((lost_2, &it_2, &qp_2), (lost_f, &it_f, &qp_f));
         assert!(max_particle_defect(ocp, &it_f, &reference) < 1e-8 || lost_f > 0);
+    }
+}
+
+#[test]
+fn trial_chord_simulation_finds_the_newton_particles() {
+    // After 3 ticks on the straight, and after 40, in turn 1 where particles slide (and the
+    // chord iteration gives way to full Newton on some intervals).
+    for ticks in [3, 40] {
+        let (ra, reference) = warmed_up(10, ticks);
+        let mut ocp = ra.rti().ocp().clone();
+        let mut it = ra.rti().iterate().clone();
+        let dims = *ocp.dims();
+        let mut qp = MpcQp::new(dims).unwrap();
+        ocp.shoot_and_linearize(&mut it, &reference, &mut qp, None);
+        let mut ipm = CondensedIpm::setup(&dims, &Default::default()).unwrap();
+        let mut sol = QpSolution::new(&dims);
+        assert!(ipm.solve(&qp, &mut sol).is_usable());
+        let worker = controller::worker::Worker::start().unwrap();
+        let n1 = dims.horizon + 1;
+        for alpha in [1.0, 0.25, 1.0 / 64.0] {
+            let mut newton = it.clone();
+            ocp.apply_step(&it, &sol, alpha, &mut newton);
+            let (mut chord, mut chord_2) = (newton.clone(), newton.clone());
+            let lost_n = ocp.simulate_particles_on(&mut newton, &reference, None);
+            let lost_c = ocp.simulate_trial_particles_on(&mut chord, &reference, None);
+            let lost_2 = ocp.simulate_trial_particles_on(&mut chord_2, &reference, Some(&worker));
+            let at = format!("after {ticks} ticks, α = {alpha}");
+            assert_eq!(lost_c, lost_n, "{at}: particles lost");
+            assert_eq!(
+                (lost_2, &chord_2),
+                (lost_c, &chord),
+                "{at}: two threads differ"
+            );
+            // Both solve every interval to a scaled residual of 1e-9; the states then agree
+            // to about that, times the interval's conditioning.
+            let scale = ocp.scale().x;
+            let worst = newton.x[n1..]
+                .iter()
+                .zip(&chord.x[n1..])
+                .flat_map(|(a, b)| (0..model::NX).map(move |r| ((a[r] - b[r]) / scale[r]).abs()))
+                .fold(0.0, f64::max);
+            assert!(
+                worst < 1e-7,
+                "{at}: chord and Newton particles differ by {worst:e}"
+            );
+            if lost_n == 0 {
+                assert!(max_particle_defect(&ocp, &chord, &reference) < 1e-8, "{at}");
+            }
+        }
     }
 }
