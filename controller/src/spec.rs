@@ -150,6 +150,8 @@ impl ControllerSpec {
                 spec.mpc.weights.q[model::vehicle::ix::BETA] = RISK_AVERSE_Q_BETA;
                 spec.lqr.wheel_speed_gain_min = RISK_AVERSE_WHEEL_SPEED_GAIN_MIN;
                 spec.iterations_per_tick = RISK_AVERSE_ITERATIONS_PER_TICK;
+                // A trial re-simulates every particle: take fewer of them.
+                spec.sqp.interpolate_backtracking = true;
                 spec.plan_feedback = true;
                 spec
             }

@@ -28,6 +28,10 @@ pub struct SqpSettings {
     pub backtrack: f64,
     /// Largest number of step halvings before the shortest step is taken anyway.
     pub max_backtracks: u32,
+    /// Backtrack to the minimizer of the quadratic through `φ(0)`, `φ'(0)` and the rejected
+    /// trial's `φ(α)`, kept within `[0.1 α, backtrack · α]` (N&W §3.5), instead of by the
+    /// factor `backtrack` alone: fewer trials where a trial is expensive.
+    pub interpolate_backtracking: bool,
     /// Initial and smallest penalty `ν`.
     pub penalty_min: f64,
     /// `ν ≥ margin · ‖multipliers‖_∞`.
@@ -58,6 +62,7 @@ impl Default for SqpSettings {
             armijo: 1e-4,
             backtrack: 0.5,
             max_backtracks: 8,
+            interpolate_backtracking: false,
             penalty_min: 1.0,
             penalty_margin: 2.0,
             second_order_correction: false,
@@ -121,6 +126,23 @@ pub struct Sqp<B: QpBackend> {
     settings: SqpSettings,
     /// The helper thread of `settings.threads = 2`.
     worker: Option<Worker>,
+}
+
+/// The next trial's step after `alpha` failed the merit test with `φ(α) − φ(0) = rise` and
+/// `slope = φ'(0)` (see [`SqpSettings::interpolate_backtracking`]).
+fn backtrack(settings: &SqpSettings, alpha: f64, rise: f64, slope: f64) -> f64 {
+    let halved = alpha * settings.backtrack;
+    // A merit that is not finite at the trial, or no descent, says nothing of the shape.
+    if !(settings.interpolate_backtracking && rise.is_finite() && slope.is_finite() && slope < 0.0)
+    {
+        return halved;
+    }
+    // The quadratic's curvature: positive whenever the Armijo test failed.
+    let curvature = (rise - slope * alpha) / (alpha * alpha);
+    if !(curvature.is_finite() && curvature > 0.0) {
+        return halved;
+    }
+    (-slope / (2.0 * curvature)).clamp(0.1 * alpha, halved)
 }
 
 fn elapsed_ns(t: Instant) -> u64 {
@@ -287,7 +309,7 @@ impl<B: QpBackend> Sqp<B> {
             if armijo(phi, alpha) || attempt == self.settings.max_backtracks {
                 break;
             }
-            alpha *= self.settings.backtrack;
+            alpha = backtrack(&self.settings, alpha, phi - phi0, slope);
         }
         if soc_taken {
             std::mem::swap(&mut self.sol, &mut self.sol_soc);
@@ -420,5 +442,43 @@ impl<B: QpBackend> Sqp<B> {
             d += row.soft_weight * ds;
         }
         d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn interpolating() -> SqpSettings {
+        SqpSettings {
+            interpolate_backtracking: true,
+            ..SqpSettings::default()
+        }
+    }
+
+    #[test]
+    fn backtracking_finds_the_minimizer_of_a_quadratic_merit() {
+        // φ(α) = 1 − 2α + cα², rejected at α; its minimizer 1/c lies within [0.1 α, 0.5 α].
+        let s = interpolating();
+        for (c, alpha) in [(3.0, 1.0), (8.0, 0.5), (40.0, 0.125)] {
+            let phi = |a: f64| 1.0 - 2.0 * a + c * a * a;
+            let next = backtrack(&s, alpha, phi(alpha) - phi(0.0), -2.0);
+            assert!((next - 1.0 / c).abs() < 1e-12, "c = {c}: {next}");
+        }
+    }
+
+    #[test]
+    fn backtracking_stays_within_its_safeguards() {
+        let s = interpolating();
+        // A huge rise asks for a tiny step: no less than a tenth.
+        assert_eq!(backtrack(&s, 0.5, 1e9, -1.0), 0.05);
+        // A rise barely above the Armijo line asks for more than half: no more than half.
+        assert_eq!(backtrack(&s, 1.0, -0.9, -1.0), 0.5);
+        // No descent, or a merit that is not finite: halve.
+        assert_eq!(backtrack(&s, 1.0, 1.0, 0.5), 0.5);
+        assert_eq!(backtrack(&s, 1.0, f64::NAN, -1.0), 0.5);
+        assert_eq!(backtrack(&s, 1.0, f64::INFINITY, -1.0), 0.5);
+        // Off: halve, whatever the merit.
+        assert_eq!(backtrack(&SqpSettings::default(), 1.0, 3.0, -2.0), 0.5);
     }
 }
