@@ -434,9 +434,10 @@ impl Ocp {
     /// method first: Newton with the iteration matrix of the linearization (the trial is a
     /// fraction of a QP step away from it), which needs no derivatives and one
     /// factorization per interval. Where the chord iteration does not contract (a particle
-    /// that starts to slide), the interval falls back to full Newton from where the chord
-    /// left it. Both stop at the same residual tolerance, so the trajectories agree with
-    /// [`Ocp::simulate_particles_on`]'s to that tolerance.
+    /// that starts to slide), the interval is solved by full Newton from the same predictor
+    /// instead. Both stop at the same residual tolerance, so the trajectories agree with
+    /// [`Ocp::simulate_particles_on`]'s to that tolerance, amplified by the particles' own
+    /// sensitivity (docs/mpc.md, "The chord method at the trials").
     pub fn simulate_trial_particles_on(
         &self,
         trial: &mut Iterate,
@@ -563,11 +564,17 @@ impl Ocp {
                 (&lin[l], &slopes[l])
             });
             let solved = match chord {
-                Some(c) if node.is_none() => self
-                    .chord_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, c, start)
-                    .or_else(|| {
-                        self.solve_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, None)
-                    }),
+                Some(c) if node.is_none() => {
+                    // Full Newton restarts from the predictor, not from where the chord
+                    // stalled: a sliding particle's implicit interval can have more than one
+                    // root, and the chord's path can lead towards another.
+                    let guess = x[k + 1];
+                    self.chord_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, c, start)
+                        .or_else(|| {
+                            x[k + 1] = guess;
+                            self.solve_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, None)
+                        })
+                }
                 _ => self.solve_interval(i, k, sim, &x_k, &xp_k, &mut x[k + 1], kappa, node),
             };
             match solved {
@@ -722,10 +729,11 @@ impl Ocp {
     }
 
     /// Solve particle `i`'s interval `k` as [`Ocp::solve_interval`] does, by the chord
-    /// method: the iteration matrix `I − Δs/2 (A − B D K)` is the one of `chord` (a node
-    /// linearization and saturation slopes near the solution), factored once. Returns
-    /// `None`, with `x` at the best point reached, when an iteration does not shrink the residual by the factor `RATE`
-    /// at every iteration: the caller then finishes with full Newton.
+    /// method from `start` (the interval evaluated at the guess in `x`): the iteration
+    /// matrix `I − Δs/2 (A − B D K)` is the one of `chord` (a node linearization and
+    /// saturation slopes near the solution), factored once. Returns `None` as soon as an
+    /// iteration shrinks the residual by less than the factor `RATE`, or after `ITERATIONS`:
+    /// the caller then solves the interval by full Newton.
     #[allow(clippy::too_many_arguments)]
     fn chord_interval(
         &self,
