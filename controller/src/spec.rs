@@ -139,7 +139,8 @@ impl ControllerSpec {
     /// The controller `kind` with its default settings: the paper's, and for the risk-averse
     /// MPC the changes with which it reproduces the paper's result in closed loop
     /// ([`RISK_AVERSE_Q_BETA`], [`RISK_AVERSE_WHEEL_SPEED_GAIN_MIN`],
-    /// [`RISK_AVERSE_ITERATIONS_PER_TICK`]) and plans tracked with their feedback law
+    /// [`RISK_AVERSE_ITERATIONS_PER_TICK`]), interpolated backtracking
+    /// ([`SqpSettings::interpolate_backtracking`]) and plans tracked with their feedback law
     /// ([`ControllerSpec::plan_feedback`]).
     pub fn new(kind: ControllerKind) -> Self {
         let paper = Self::paper(kind);
