@@ -1,6 +1,6 @@
 //! Profiling driver: solve one random M-particle QP (N = 32) repeatedly; `perf record` this.
 //! `cargo run --release -p controller --example ipm_profile -- M REPEATS` (`CC=k` sets the
-//! number of centrality correctors).
+//! number of centrality correctors, `TOL=t` the residual and gap tolerances).
 
 #[path = "../tests/qp_support/mod.rs"]
 mod qp_support;
@@ -45,6 +45,15 @@ fn main() {
             .ok()
             .map_or(1e-2, |v| v.parse().unwrap()),
         ..Default::default()
+    };
+    let tol: f64 = std::env::var("TOL")
+        .ok()
+        .map_or(set.tol_feas, |v| v.parse().unwrap());
+    let set = CondensedIpmSettings {
+        tol_feas: tol,
+        tol_gap_abs: tol,
+        tol_gap_rel: tol,
+        ..set
     };
     let mut b = CondensedIpm::setup(&d, &set).unwrap();
     let mut sol = QpSolution::new(&d);

@@ -138,23 +138,29 @@ fn measure(ws: &mut IpmWorkspace) -> Measure {
     let l = ws.layout;
     let mut gap = 0.0;
     let (mut rp, mut hn, mut gn, mut dmax) = (0f64, 0f64, 0f64, 0f64);
-    for s in 0..l.sides {
-        let on = ws.on[s];
-        let v = on * (ws.g_w[s] + ws.it.s[s] - ws.h_side[s]);
-        ws.r_p[s] = v;
+    let n = l.sides;
+    // slices of one length: no bounds checks, no reloads of the fields in the loop
+    let (on_, g_w, h_side) = (&ws.on[..n], &ws.g_w[..n], &ws.h_side[..n]);
+    let (sv, zv) = (&ws.it.s[..n], &ws.it.z[..n]);
+    let (r_p, inv_sv, inv_zv) = (&mut ws.r_p[..n], &mut ws.inv_s[..n], &mut ws.inv_z[..n]);
+    let (dv, q) = (&mut ws.d[..n], &mut ws.q[..n]);
+    for s in 0..n {
+        let on = on_[s];
+        let v = on * (g_w[s] + sv[s] - h_side[s]);
+        r_p[s] = v;
         rp = rp.max(v.abs());
-        hn = hn.max(ws.h_side[s].abs());
-        gn = gn.max(ws.g_w[s].abs());
-        gap += on * ws.it.s[s] * ws.it.z[s];
+        hn = hn.max(h_side[s].abs());
+        gn = gn.max(g_w[s].abs());
+        gap += on * sv[s] * zv[s];
         // one division per side and iteration; everything else multiplies
-        let inv_s = 1.0 / ws.it.s[s];
-        ws.inv_s[s] = inv_s;
-        ws.inv_z[s] = if on > 0.0 { 1.0 / ws.it.z[s] } else { 0.0 };
-        let d = on * ws.it.z[s] * inv_s;
-        ws.d[s] = d;
+        let inv_s = 1.0 / sv[s];
+        inv_sv[s] = inv_s;
+        inv_zv[s] = if on > 0.0 { 1.0 / zv[s] } else { 0.0 };
+        let d = on * zv[s] * inv_s;
+        dv[s] = d;
         dmax = dmax.max(d);
         // the predictor's r_c = s∘z: q = r_c/s − d r_p
-        ws.q[s] = on * ws.it.z[s] - d * v;
+        q[s] = on * zv[s] - d * v;
     }
     ws.stiff = dmax > STIFF;
     rows!(ws).apply_t2(&ws.it.z, &ws.q, &mut ws.t_col, &mut ws.gt_z, &mut ws.rhs);
@@ -162,11 +168,14 @@ fn measure(ws: &mut IpmWorkspace) -> Measure {
     hessian_times(ws, &ws.it.w, &mut hw);
     ws.hw = hw;
     let mut pobj = 0.0;
-    for i in 0..l.nw {
-        let rd = ws.hw[i] + ws.f[i] + ws.gt_z[i];
-        ws.r_d[i] = rd;
-        ws.rhs[i] -= rd;
-        pobj += ws.it.w[i] * (0.5 * ws.hw[i] + ws.f[i]);
+    let nw = l.nw;
+    let (hw, f, gt_z, w) = (&ws.hw[..nw], &ws.f[..nw], &ws.gt_z[..nw], &ws.it.w[..nw]);
+    let (r_d, rhs) = (&mut ws.r_d[..nw], &mut ws.rhs[..nw]);
+    for i in 0..nw {
+        let rd = hw[i] + f[i] + gt_z[i];
+        r_d[i] = rd;
+        rhs[i] -= rd;
+        pobj += w[i] * (0.5 * hw[i] + f[i]);
     }
     let dscale = 1f64.max(amax(&ws.f)).max(amax(&ws.hw)).max(amax(&ws.gt_z));
     let m = Measure {
@@ -244,9 +253,12 @@ fn newton(ws: &mut IpmWorkspace, dir: &mut Direction, residuals: bool, rhs_ready
     let l = ws.layout;
     let res = if residuals { 1.0 } else { 0.0 };
     let mut rhs = std::mem::take(&mut ws.rhs);
+    let n = l.sides;
     if !rhs_ready {
-        for s in 0..l.sides {
-            ws.q[s] = ws.on[s] * ws.r_c[s] * ws.inv_s[s] - res * ws.d[s] * ws.r_p[s];
+        let (on, r_c, inv_s) = (&ws.on[..n], &ws.r_c[..n], &ws.inv_s[..n]);
+        let (d, r_p, q) = (&ws.d[..n], &ws.r_p[..n], &mut ws.q[..n]);
+        for s in 0..n {
+            q[s] = on[s] * r_c[s] * inv_s[s] - res * d[s] * r_p[s];
         }
         rows!(ws).apply_t(&ws.q, &mut ws.t_col, &mut rhs);
         for (x, rd) in rhs.iter_mut().zip(&ws.r_d) {
@@ -257,11 +269,14 @@ fn newton(ws: &mut IpmWorkspace, dir: &mut Direction, residuals: bool, rhs_ready
     ws.rhs = rhs;
     normal::solve(ws, &mut dir.w);
     rows!(ws).apply(&dir.w, &mut ws.t_col, &mut ws.q);
-    for s in 0..l.sides {
-        let on = ws.on[s];
-        let ds = on * (-res * ws.r_p[s] - ws.q[s]);
-        dir.s[s] = ds;
-        dir.z[s] = on * (-ws.r_c[s] - ws.it.z[s] * ds) * ws.inv_s[s];
+    let (on_, r_p, q, r_c) = (&ws.on[..n], &ws.r_p[..n], &ws.q[..n], &ws.r_c[..n]);
+    let (z, inv_s) = (&ws.it.z[..n], &ws.inv_s[..n]);
+    let (dir_s, dir_z) = (&mut dir.s[..n], &mut dir.z[..n]);
+    for s in 0..n {
+        let on = on_[s];
+        let ds = on * (-res * r_p[s] - q[s]);
+        dir_s[s] = ds;
+        dir_z[s] = on * (-r_c[s] - z[s] * ds) * inv_s[s];
     }
 }
 
@@ -296,11 +311,14 @@ fn repair(ws: &mut IpmWorkspace, dir: &mut Direction, refine: u32, tol: f64) {
         ws.stats.refinements += 1;
         kernels::axpy(ws.isa, 1.0, &e, &mut dir.w);
         rows!(ws).apply(&e, &mut ws.t_col, &mut ws.q);
-        for s in 0..l.sides {
+        let n = l.sides;
+        let (on, q, z, inv_s) = (&ws.on[..n], &ws.q[..n], &ws.it.z[..n], &ws.inv_s[..n]);
+        let (dir_s, dir_z) = (&mut dir.s[..n], &mut dir.z[..n]);
+        for s in 0..n {
             // δs = −G δw, δz = −S⁻¹ Z δs
-            let ds = -ws.on[s] * ws.q[s];
-            dir.s[s] += ds;
-            dir.z[s] -= ws.it.z[s] * ds * ws.inv_s[s];
+            let ds = -on[s] * q[s];
+            dir_s[s] += ds;
+            dir_z[s] -= z[s] * ds * inv_s[s];
         }
     }
     ws.e = e;
@@ -385,8 +403,11 @@ fn centrality_correctors(
         }
         let a_t = (alpha + 0.2).min(1.0);
         let (lo, hi) = (0.1 * target, 10.0 * target);
-        for s in 0..l.sides {
-            let v = (ws.it.s[s] + a_t * dir.s[s]) * (ws.it.z[s] + a_t * dir.z[s]);
+        let n = l.sides;
+        let (on, sv, zv) = (&ws.on[..n], &ws.it.s[..n], &ws.it.z[..n]);
+        let (ds, dz, r_c) = (&dir.s[..n], &dir.z[..n], &mut ws.r_c[..n]);
+        for s in 0..n {
+            let v = (sv[s] + a_t * ds[s]) * (zv[s] + a_t * dz[s]);
             let t = if v < lo {
                 lo - v
             } else if v > hi {
@@ -395,7 +416,7 @@ fn centrality_correctors(
                 0.0
             };
             // Z Δs + S Δz = t, i.e. r_c = −t
-            ws.r_c[s] = -ws.on[s] * t;
+            r_c[s] = -on[s] * t;
         }
         newton(ws, trial, false, false);
         for (t, d) in trial.w.iter_mut().zip(&dir.w) {
@@ -596,24 +617,33 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
             };
         }
         // predictor (its right-hand side came with `measure`)
-        for s in 0..ws.layout.sides {
-            ws.r_c[s] = ws.it.s[s] * ws.it.z[s];
+        let n = ws.layout.sides;
+        for (rc, (s, z)) in ws.r_c[..n]
+            .iter_mut()
+            .zip(ws.it.s[..n].iter().zip(&ws.it.z[..n]))
+        {
+            *rc = s * z;
         }
         newton(ws, &mut aff, true, true);
         let a_aff = step_length(ws, &aff);
         let sigma = if ws.n_on > 0 && m.mu > 0.0 {
             let mut mu_aff = 0.0;
-            for s in 0..ws.layout.sides {
-                mu_aff +=
-                    ws.on[s] * (ws.it.s[s] + a_aff * aff.s[s]) * (ws.it.z[s] + a_aff * aff.z[s]);
+            let (on, sv, zv) = (&ws.on[..n], &ws.it.s[..n], &ws.it.z[..n]);
+            let (ds, dz) = (&aff.s[..n], &aff.z[..n]);
+            for s in 0..n {
+                mu_aff += on[s] * (sv[s] + a_aff * ds[s]) * (zv[s] + a_aff * dz[s]);
             }
             (mu_aff / ws.n_on as f64 / m.mu).clamp(0.0, 1.0).powi(3)
         } else {
             0.0
         };
         // corrector
-        for s in 0..ws.layout.sides {
-            ws.r_c[s] = ws.it.s[s] * ws.it.z[s] + aff.s[s] * aff.z[s] - ws.on[s] * sigma * m.mu;
+        {
+            let (on, sv, zv) = (&ws.on[..n], &ws.it.s[..n], &ws.it.z[..n]);
+            let (ds, dz, r_c) = (&aff.s[..n], &aff.z[..n], &mut ws.r_c[..n]);
+            for s in 0..n {
+                r_c[s] = sv[s] * zv[s] + ds[s] * dz[s] - on[s] * sigma * m.mu;
+            }
         }
         newton(ws, &mut dir, true, false);
         let mut alpha = step_length(ws, &dir);
@@ -634,9 +664,12 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
         kernels::axpy(ws.isa, alpha, &dir.w, &mut ws.it.w);
         kernels::axpy(ws.isa, alpha, &dir.s, &mut ws.it.s);
         kernels::axpy(ws.isa, alpha, &dir.z, &mut ws.it.z);
-        for s in 0..ws.layout.sides {
-            // G Δw = −r_p − Δs on the finite sides (masked ones stay 0)
-            ws.g_w[s] -= alpha * (ws.r_p[s] + dir.s[s]);
+        // G Δw = −r_p − Δs on the finite sides (masked ones stay 0)
+        for (g, (rp, ds)) in ws.g_w[..n]
+            .iter_mut()
+            .zip(ws.r_p[..n].iter().zip(&dir.s[..n]))
+        {
+            *g -= alpha * (rp + ds);
         }
         exact = false;
         iter += 1;

@@ -30,7 +30,9 @@
 //! Cost per iteration: `≈ (nr + M)·3N³/2` multiply–adds for the Gram, `nz³/6` for the
 //! Cholesky factor.
 
-use super::kernels::{self, cholesky_in_place, cholesky_solve, gram_lower, invert_diagonal_blocks};
+use super::kernels::{
+    self, MR, cholesky_in_place, cholesky_solve, gram_lower, invert_diagonal_blocks,
+};
 use super::workspace::IpmWorkspace;
 
 /// The factorization failed even with the largest regularization.
@@ -80,7 +82,13 @@ fn sum_row(ws: &IpmWorkspace, x: &[f64]) -> f64 {
 fn assemble(ws: &mut IpmWorkspace, reg: f64) {
     let l = ws.layout;
     let (d, ld) = (&l.dims, l.ld);
-    ws.k.copy_from_slice(&ws.h);
+    // The kernels read and write the lower triangle and the upper parts of the diagonal
+    // `MR`-row tiles (scratch): column `c` from the row of its tile on. Copying only that
+    // is half the bytes of the whole `ld × ld` matrix.
+    for c in 0..ld {
+        let col = c * ld + c / MR * MR..(c + 1) * ld;
+        ws.k[col.clone()].copy_from_slice(&ws.h[col]);
+    }
     for c in 0..l.nu {
         ws.k[c * ld + c] += ws.d[l.box_hi + c] + ws.d[l.box_lo + c];
     }
