@@ -135,6 +135,31 @@ pub const RISK_AVERSE_WHEEL_SPEED_GAIN_MIN: f64 = 1000.0;
 /// does not keep up with it, three do (docs/mpc.md, "Closed loop").
 pub const RISK_AVERSE_ITERATIONS_PER_TICK: usize = 3;
 
+/// Relative tolerance (residuals and complementarity gap) to which the condensed IPM solves
+/// the nominal MPCs' QPs; the risk-averse MPC's keep [`CondensedIpmSettings`]' `1e-8`. A
+/// real-time iteration takes one QP step per tick and moves on, so digits below the
+/// linearization's own error buy nothing: on the nominal lap `1e-7` takes 0.5 fewer
+/// interior-point iterations per QP (mean 5.9 → 5.4), the steps stay within 1e-3 (relative)
+/// of an exact solve, and 48 races end as before (docs/mpc.md, "The nominal MPC's QP
+/// tolerance"). The risk-averse MPC would save 0.7 of 9.6 iterations, and its closed loop
+/// reacts to any solver change (docs/mpc.md, "Warm start of the condensed IPM"), so it keeps
+/// the default.
+pub const NOMINAL_QP_TOLERANCE: f64 = 1e-7;
+
+/// The condensed IPM's settings for a controller of `kind`.
+pub fn condensed_ipm_settings(kind: ControllerKind) -> CondensedIpmSettings {
+    let default = CondensedIpmSettings::default();
+    match kind {
+        ControllerKind::Nominal | ControllerKind::NominalLowMu => CondensedIpmSettings {
+            tol_feas: NOMINAL_QP_TOLERANCE,
+            tol_gap_abs: NOMINAL_QP_TOLERANCE,
+            tol_gap_rel: NOMINAL_QP_TOLERANCE,
+            ..default
+        },
+        ControllerKind::RiskAverse => default,
+    }
+}
+
 impl ControllerSpec {
     /// The controller `kind` with its default settings: the paper's, and for the risk-averse
     /// MPC the changes with which it reproduces the paper's result in closed loop
@@ -227,7 +252,7 @@ pub fn build(
             vehicle,
             tires,
             reference,
-            &CondensedIpmSettings::default(),
+            &condensed_ipm_settings(spec.kind),
         ),
         BackendKind::Clarabel => build_with::<ClarabelBackend>(
             spec,

@@ -596,3 +596,48 @@ fn unconstrained_and_all_infinite_qps_match_clarabel() {
         }
     }
 }
+
+/// The nominal controllers' looser QP tolerance (`spec::NOMINAL_QP_TOLERANCE`) on the
+/// real-time sequence: the KKT residuals stay within a few times that tolerance, the steps
+/// within 1e-3 (relative) of a 1e-11 solve, and it takes fewer iterations than the default.
+/// (Some of these QPs are nearly degenerate: their steps are off by up to 8e-4 at 1e-7 and
+/// 1e-4 at 1e-8, while the objectives agree to 1e-8.)
+#[test]
+fn the_nominal_controllers_tolerance_solves_to_that_tolerance_in_fewer_iterations() {
+    use controller::spec::{ControllerKind, NOMINAL_QP_TOLERANCE, condensed_ipm_settings};
+    let qps = real_qps(0, 6);
+    let d = qps[0].dims;
+    let loose_settings = condensed_ipm_settings(ControllerKind::Nominal);
+    loose_settings.validate().expect("valid settings");
+    assert_eq!(
+        condensed_ipm_settings(ControllerKind::RiskAverse),
+        CondensedIpmSettings::default()
+    );
+    let mut exact = CondensedIpm::setup(&d, &tight_ipm()).unwrap();
+    let mut default = ipm(&d);
+    let mut loose = CondensedIpm::setup(&d, &loose_settings).unwrap();
+    let (mut it_default, mut it_loose) = (0, 0);
+    for (j, qp) in qps.iter().enumerate() {
+        let mut x = QpSolution::new(&d);
+        let mut a = QpSolution::new(&d);
+        let mut b = QpSolution::new(&d);
+        assert_eq!(exact.solve(qp, &mut x), QpStatus::Solved, "QP {j}");
+        assert_eq!(default.solve(qp, &mut a), QpStatus::Solved, "QP {j}");
+        assert_eq!(loose.solve(qp, &mut b), QpStatus::Solved, "QP {j}");
+        let kkt = kkt::relative_residuals(qp, &b).max();
+        assert!(kkt <= 10.0 * NOMINAL_QP_TOLERANCE, "QP {j}: KKT {kkt:e}");
+        let (steps_default, _) = primal_diff(&a, &x);
+        let (steps, _) = primal_diff(&b, &x);
+        println!("QP {j}: steps off by {steps_default:e} (1e-8), {steps:e} (nominal tolerance)");
+        assert!(steps <= 1e-3, "QP {j}: steps off by {steps:e}");
+        let obj = (x.objective - b.objective).abs() / (1.0 + x.objective.abs());
+        assert!(
+            obj <= 10.0 * NOMINAL_QP_TOLERANCE,
+            "QP {j}: objective off by {obj:e}"
+        );
+        it_default += a.iterations;
+        it_loose += b.iterations;
+    }
+    println!("iterations: 1e-8 {it_default}, nominal tolerance {it_loose}");
+    assert!(it_loose < it_default, "1e-8 {it_default}, loose {it_loose}");
+}
