@@ -4,7 +4,6 @@
 
 pub mod analysis;
 pub mod lqr;
-pub mod lu;
 pub mod ocp;
 pub mod planner;
 pub mod process;

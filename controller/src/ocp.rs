@@ -16,7 +16,6 @@ use model::{ActuatorLimits, NU, NX, TireParams, Vehicle};
 use nalgebra::SMatrix;
 use num_dual::DualSVec64;
 
-use crate::lu::Lu;
 use crate::qp::{
     DynBlock, InitialNode, MatXU, MatXX, MpcQp, NodeRow, QpDims, QpSolution, SetupError, VecU, VecX,
 };
@@ -714,7 +713,7 @@ impl Ocp {
             // ∂f/∂x_{k+1} with u_{k+1} = sat(ū − K (x − x̄)).
             let d = nalgebra::Matrix3::from_diagonal(&VecU::from(slope));
             let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
-            let step = Lu::new(&jac).solve(&f)?;
+            let step = jac.lu().solve(&f)?;
             let x0 = *x;
             let mut t = 1.0;
             loop {
@@ -756,7 +755,7 @@ impl Ocp {
         let (lin, slope) = chord;
         let d = nalgebra::Matrix3::from_diagonal(&VecU::from(*slope));
         let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
-        let lu = Lu::new(&jac);
+        let lu = jac.lu();
         let mut e = start;
         for _ in 0..ITERATIONS {
             if e.worst < NEWTON_TOL {
