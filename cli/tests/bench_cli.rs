@@ -43,6 +43,20 @@ fn bad_bench_arguments_are_clear_errors() {
         !ok && err.contains("--samples-sweep takes one --backend"),
         "{err}"
     );
+    let (ok, err) = ramp_bench(&["--core", "100000"]);
+    assert!(
+        !ok && err.contains("CPU 100000 is not available to this process"),
+        "{err}"
+    );
+    let (ok, err) = ramp_bench(&[
+        "--controller",
+        "risk-averse",
+        "--core",
+        "0",
+        "--threads",
+        "2",
+    ]);
+    assert!(!ok && err.contains("with --threads 2"), "{err}");
 }
 
 /// Both backends side by side plan on the same states: the same driver, so the same number

@@ -16,23 +16,30 @@ pub struct Applied {
     pub warnings: Vec<String>,
 }
 
+/// Pins the calling thread to CPU `cpu`; the error says why not (no such CPU available to the
+/// process, or the OS refused).
+pub fn pin_current_thread(cpu: usize) -> Result<(), String> {
+    let found = core_affinity::get_core_ids()
+        .unwrap_or_default()
+        .into_iter()
+        .find(|c| c.id == cpu);
+    match found {
+        Some(core) if core_affinity::set_for_current(core) => Ok(()),
+        Some(_) => Err(format!(
+            "could not pin to CPU {cpu} (sched_setaffinity refused)"
+        )),
+        None => Err(format!("CPU {cpu} is not available to this process")),
+    }
+}
+
 /// Applies the pinning, priority and memory locking of `settings` to the calling thread (pin,
 /// priority) and the process (memory). Call it on the loop's thread, at start-up.
 pub fn apply(settings: &ProcessSettings) -> Applied {
     let mut out = Applied::default();
     if let Some(cpu) = settings.cpu {
-        let found = core_affinity::get_core_ids()
-            .unwrap_or_default()
-            .into_iter()
-            .find(|c| c.id == cpu);
-        match found {
-            Some(core) if core_affinity::set_for_current(core) => out.pinned_cpu = Some(cpu),
-            Some(_) => out.warnings.push(format!(
-                "could not pin to CPU {cpu} (sched_setaffinity refused)"
-            )),
-            None => out.warnings.push(format!(
-                "CPU {cpu} is not available to this process; not pinned"
-            )),
+        match pin_current_thread(cpu) {
+            Ok(()) => out.pinned_cpu = Some(cpu),
+            Err(why) => out.warnings.push(format!("{why}; not pinned")),
         }
     }
     if let Some(prio) = settings.fifo_priority {

@@ -62,6 +62,11 @@ pub struct Args {
     /// Directory for the sweep's table, JSON and plot.
     #[arg(long, default_value = "out")]
     pub out: std::path::PathBuf,
+    /// Pin the benchmark (plant and controller, one thread) to this CPU, as the deployed
+    /// controller process is pinned: on a shared machine it keeps the scheduler from moving
+    /// it mid-tick. Not with `--threads 2` (the helper would share the CPU).
+    #[arg(long)]
+    pub core: Option<usize>,
     #[command(flatten)]
     pub vehicle: VehicleArg,
 }
@@ -403,6 +408,15 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
 }
 
 pub fn run_cmd(args: Args) -> anyhow::Result<()> {
+    if let Some(cpu) = args.core {
+        anyhow::ensure!(
+            args.threads == 1,
+            "--core pins the benchmark's one thread; with --threads 2 the helper would share \
+             its CPU (pin a set of CPUs with taskset instead)"
+        );
+        rt_process::realtime::pin_current_thread(cpu)
+            .map_err(|why| anyhow::anyhow!("--core: {why}"))?;
+    }
     if args.backend.len() > 1 {
         let reports = side_by_side(&args)?;
         if args.json {
