@@ -416,17 +416,7 @@ impl Ocp {
         reference: &Reference,
         worker: Option<&Worker>,
     ) -> usize {
-        let n1 = self.dims.horizon + 1;
-        let (nominal, particles) = it.x.split_at_mut(n1);
-        let sim = ParticleSim {
-            nominal,
-            u: &it.u,
-            reference,
-            s0: it.s0,
-            ds: self.settings.ds_m,
-            chord: None,
-        };
-        self.simulate_split(&sim, particles, None, worker)
+        self.simulate_iterate(it, reference, false, worker)
     }
 
     /// [`Ocp::simulate_particles_on`] at a line-search trial `trial` of a step from the
@@ -444,15 +434,27 @@ impl Ocp {
         reference: &Reference,
         worker: Option<&Worker>,
     ) -> usize {
+        self.simulate_iterate(trial, reference, true, worker)
+    }
+
+    /// The particles of `it` re-simulated from its nominal, by the chord method first when
+    /// `chord` (with the linearization's node Jacobians) or by full Newton.
+    fn simulate_iterate(
+        &self,
+        it: &mut Iterate,
+        reference: &Reference,
+        chord: bool,
+        worker: Option<&Worker>,
+    ) -> usize {
         let n1 = self.dims.horizon + 1;
-        let (nominal, particles) = trial.x.split_at_mut(n1);
+        let (nominal, particles) = it.x.split_at_mut(n1);
         let sim = ParticleSim {
             nominal,
-            u: &trial.u,
+            u: &it.u,
             reference,
-            s0: trial.s0,
+            s0: it.s0,
             ds: self.settings.ds_m,
-            chord: Some((&self.nodes, &self.slopes)),
+            chord: chord.then_some((self.nodes.as_slice(), self.slopes.as_slice())),
         };
         self.simulate_split(&sim, particles, None, worker)
     }
