@@ -172,12 +172,19 @@ pub struct Ocp {
     /// Nodes whose linearization and slopes the particle simulation of
     /// [`Ocp::shoot_and_linearize`] left in `nodes` and `slopes`, `[dims.node(i, k)]`.
     fresh: Vec<bool>,
+    /// The chord method's factored iteration matrices at the particles' nodes of the last
+    /// linearization, `[dims.node(i, k)]` (`i ≥ 1`, `k ≥ 1`): every line-search trial of an
+    /// SQP iteration uses the same ones, so they are factored once, in [`Ocp::linearize`].
+    chord_lu: Vec<ChordLu>,
     /// Nominal states and controls the adhesion rows were linearized at, `[k]`.
     base_x: Vec<[f64; NX]>,
     base_u: Vec<[f64; NU]>,
 }
 
 type Dz = DualSVec64<{ NX + NU }>;
+
+/// A factored chord iteration matrix `I − Δs/2 (A − B D K)`.
+type ChordLu = nalgebra::LU<f64, nalgebra::Const<NX>, nalgebra::Const<NX>>;
 
 /// Largest scaled residual [1] at which a particle's interval counts as solved.
 const NEWTON_TOL: f64 = 1e-9;
@@ -201,10 +208,10 @@ struct ParticleSim<'a> {
     reference: &'a Reference,
     s0: f64,
     ds: f64,
-    /// At a line-search trial, the node linearizations and saturation slopes of the
-    /// iterate the step starts from (`[dims.node(i, k)]`): their Newton matrices are the
-    /// chord method's (see [`Ocp::simulate_trial_particles_on`]).
-    chord: Option<(&'a [NodeLinearization], &'a [[f64; NU]])>,
+    /// At a line-search trial, the factored Newton matrices at the nodes of the iterate the
+    /// step starts from (`[dims.node(i, k)]`): the chord method's (see
+    /// [`Ocp::simulate_trial_particles_on`]).
+    chord: Option<&'a [ChordLu]>,
 }
 
 impl ParticleSim<'_> {
@@ -290,6 +297,7 @@ impl Ocp {
             adhesion: vec![[(0.0, [0.0; NX + NU]); 2]; n + 1],
             slopes: vec![[1.0; NU]; dims.chains() * (n + 1)],
             fresh: vec![false; dims.chains() * (n + 1)],
+            chord_lu: vec![MatXX::identity().lu(); dims.chains() * (n + 1)],
             base_x: vec![[0.0; NX]; n + 1],
             base_u: vec![[0.0; NU]; n + 1],
             theta,
@@ -422,8 +430,8 @@ impl Ocp {
     /// [`Ocp::simulate_particles_on`] at a line-search trial `trial` of a step from the
     /// iterate this assembler was last linearized at. Each interval is solved by the chord
     /// method first: Newton with the iteration matrix of the linearization (the trial is a
-    /// fraction of a QP step away from it), which needs no derivatives and one
-    /// factorization per interval. Where the chord iteration does not contract (a particle
+    /// fraction of a QP step away from it), which needs no derivatives and no factorization
+    /// (the linearization factored its matrices, once for all the trials). Where the chord iteration does not contract (a particle
     /// that starts to slide), the interval is solved by full Newton from the same predictor
     /// instead. Both stop at the same residual tolerance, so the trajectories agree with
     /// [`Ocp::simulate_particles_on`]'s to that tolerance, amplified by the particles' own
@@ -454,7 +462,7 @@ impl Ocp {
             reference,
             s0: it.s0,
             ds: self.settings.ds_m,
-            chord: chord.then_some((self.nodes.as_slice(), self.slopes.as_slice())),
+            chord: chord.then_some(self.chord_lu.as_slice()),
         };
         self.simulate_split(&sim, particles, None, worker)
     }
@@ -561,10 +569,7 @@ impl Ocp {
                 c.fresh[k + 1] = true;
                 (&mut c.lin[k + 1], &mut c.slopes[k + 1])
             });
-            let chord = sim.chord.map(|(lin, slopes)| {
-                let l = self.dims.node(i, k + 1);
-                (&lin[l], &slopes[l])
-            });
+            let chord = sim.chord.map(|lus| &lus[self.dims.node(i, k + 1)]);
             let solved = match chord {
                 Some(c) if node.is_none() => {
                     // Full Newton restarts from the predictor, not from where the chord
@@ -730,10 +735,19 @@ impl Ocp {
         None
     }
 
+    /// The chord method's iteration matrix `I − Δs/2 (A − B D K)` of particle `i` at node
+    /// `k` for its node linearization `lin` and saturation slopes `slope`, factored.
+    fn chord_lu(&self, i: usize, k: usize, lin: &NodeLinearization, slope: &[f64; NU]) -> ChordLu {
+        let h = 0.5 * self.settings.ds_m;
+        let d = nalgebra::Matrix3::from_diagonal(&VecU::from(*slope));
+        let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k)) * h;
+        jac.lu()
+    }
+
     /// Solve particle `i`'s interval `k` as [`Ocp::solve_interval`] does, by the chord
-    /// method from `start` (the interval evaluated at the guess in `x`): the iteration
-    /// matrix `I − Δs/2 (A − B D K)` is the one of `chord` (a node linearization and
-    /// saturation slopes near the solution), factored once. Returns `None` as soon as an
+    /// method from `start` (the interval evaluated at the guess in `x`) with the factored
+    /// iteration matrix `lu` ([`Ocp::chord_lu`] at a node linearization near the solution).
+    /// Returns `None` as soon as an
     /// iteration shrinks the residual by less than the factor `RATE`, or after `ITERATIONS`:
     /// the caller then solves the interval by full Newton.
     #[allow(clippy::too_many_arguments)]
@@ -746,18 +760,13 @@ impl Ocp {
         xp_k: &[f64; NX],
         x: &mut [f64; NX],
         kappa: f64,
-        chord: (&NodeLinearization, &[f64; NU]),
+        lu: &ChordLu,
         start: IntervalEval,
     ) -> Option<[f64; NX]> {
         const ITERATIONS: usize = 12;
         // A chord iteration costs about a fifth of a Newton iteration (no derivatives, no
         // factorization): contracting by less than this, it no longer pays.
         const RATE: f64 = 0.8;
-        let h = 0.5 * self.settings.ds_m;
-        let (lin, slope) = chord;
-        let d = nalgebra::Matrix3::from_diagonal(&VecU::from(*slope));
-        let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
-        let lu = jac.lu();
         let mut e = start;
         for _ in 0..ITERATIONS {
             if e.worst < NEWTON_TOL {
@@ -880,6 +889,7 @@ impl Ocp {
         let mut nodes = std::mem::take(&mut self.nodes);
         let mut slopes = std::mem::take(&mut self.slopes);
         let mut fresh = std::mem::take(&mut self.fresh);
+        let mut lus = std::mem::take(&mut self.chord_lu);
         let this = &*self;
         match worker {
             Some(w) if m >= 2 => {
@@ -888,22 +898,25 @@ impl Ocp {
                 let (na, nb) = nodes.split_at_mut(c * n1);
                 let (sa, sb) = slopes.split_at_mut(c * n1);
                 let (fa, fb) = fresh.split_at_mut(c * n1);
+                let (la, lb) = lus.split_at_mut(c * n1);
                 let (da, db) = qp.dynamics.split_at_mut(c * n);
                 w.join(
-                    || this.linearize_chains(it, c..m + 1, (nb, sb, fb), db),
-                    || this.linearize_chains(it, 0..c, (na, sa, fa), da),
+                    || this.linearize_chains(it, c..m + 1, (nb, sb, fb), lb, db),
+                    || this.linearize_chains(it, 0..c, (na, sa, fa), la, da),
                 );
             }
             _ => this.linearize_chains(
                 it,
                 0..m + 1,
                 (&mut nodes, &mut slopes, &mut fresh),
+                &mut lus,
                 &mut qp.dynamics,
             ),
         }
         self.nodes = nodes;
         self.slopes = slopes;
         self.fresh = fresh;
+        self.chord_lu = lus;
         self.fill_cost(it, qp);
         self.fill_bounds(it, qp);
         self.fill_cvar(it, qp);
@@ -926,6 +939,7 @@ impl Ocp {
         it: &Iterate,
         range: std::ops::Range<usize>,
         cache: CacheSlices<'_>,
+        chord_lu: &mut [ChordLu],
         blocks: &mut [DynBlock],
     ) {
         let n = self.dims.horizon;
@@ -934,18 +948,20 @@ impl Ocp {
         for (j, i) in range.clone().enumerate() {
             for k in 0..=n {
                 let l = j * n1 + k;
-                if std::mem::take(&mut fresh[l]) {
-                    continue;
+                if !std::mem::take(&mut fresh[l]) {
+                    let (u, slope) = self.chain_control_and_slope(it, i, k);
+                    slopes[l] = slope;
+                    nodes[l] = trapezoid::linearize_node(
+                        &self.veh,
+                        &it.x[self.dims.node(i, k)],
+                        &u,
+                        &self.theta[i],
+                        self.refs[k].kappa,
+                    );
                 }
-                let (u, slope) = self.chain_control_and_slope(it, i, k);
-                slopes[l] = slope;
-                nodes[l] = trapezoid::linearize_node(
-                    &self.veh,
-                    &it.x[self.dims.node(i, k)],
-                    &u,
-                    &self.theta[i],
-                    self.refs[k].kappa,
-                );
+                if i > 0 && k > 0 {
+                    chord_lu[l] = self.chord_lu(i, k, &nodes[l], &slopes[l]);
+                }
             }
         }
         let ds = self.settings.ds_m;
