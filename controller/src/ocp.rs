@@ -747,9 +747,8 @@ impl Ocp {
     /// Solve particle `i`'s interval `k` as [`Ocp::solve_interval`] does, by the chord
     /// method from `start` (the interval evaluated at the guess in `x`) with the factored
     /// iteration matrix `lu` ([`Ocp::chord_lu`] at a node linearization near the solution).
-    /// Returns `None` as soon as an
-    /// iteration shrinks the residual by less than the factor `RATE`, or after `ITERATIONS`:
-    /// the caller then solves the interval by full Newton.
+    /// Returns `None` as soon as an iteration shrinks the residual by less than the factor
+    /// `RATE`, or after `ITERATIONS`: the caller then solves the interval by full Newton.
     #[allow(clippy::too_many_arguments)]
     fn chord_interval(
         &self,

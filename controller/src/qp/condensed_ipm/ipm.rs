@@ -140,12 +140,12 @@ fn measure(ws: &mut IpmWorkspace) -> Measure {
     let (mut rp, mut hn, mut gn, mut dmax) = (0f64, 0f64, 0f64, 0f64);
     let n = l.sides;
     // slices of one length: no bounds checks, no reloads of the fields in the loop
-    let (on_, g_w, h_side) = (&ws.on[..n], &ws.g_w[..n], &ws.h_side[..n]);
+    let (mask, g_w, h_side) = (&ws.on[..n], &ws.g_w[..n], &ws.h_side[..n]);
     let (sv, zv) = (&ws.it.s[..n], &ws.it.z[..n]);
     let (r_p, inv_sv, inv_zv) = (&mut ws.r_p[..n], &mut ws.inv_s[..n], &mut ws.inv_z[..n]);
     let (dv, q) = (&mut ws.d[..n], &mut ws.q[..n]);
     for s in 0..n {
-        let on = on_[s];
+        let on = mask[s];
         let v = on * (g_w[s] + sv[s] - h_side[s]);
         r_p[s] = v;
         rp = rp.max(v.abs());
@@ -269,11 +269,11 @@ fn newton(ws: &mut IpmWorkspace, dir: &mut Direction, residuals: bool, rhs_ready
     ws.rhs = rhs;
     normal::solve(ws, &mut dir.w);
     rows!(ws).apply(&dir.w, &mut ws.t_col, &mut ws.q);
-    let (on_, r_p, q, r_c) = (&ws.on[..n], &ws.r_p[..n], &ws.q[..n], &ws.r_c[..n]);
+    let (mask, r_p, q, r_c) = (&ws.on[..n], &ws.r_p[..n], &ws.q[..n], &ws.r_c[..n]);
     let (z, inv_s) = (&ws.it.z[..n], &ws.inv_s[..n]);
     let (dir_s, dir_z) = (&mut dir.s[..n], &mut dir.z[..n]);
     for s in 0..n {
-        let on = on_[s];
+        let on = mask[s];
         let ds = on * (-res * r_p[s] - q[s]);
         dir_s[s] = ds;
         dir_z[s] = on * (-r_c[s] - z[s] * ds) * inv_s[s];
