@@ -640,22 +640,6 @@ impl Ocp {
         (out, slope)
     }
 
-    /// Largest scaled residual of particle `i`'s interval `k` with `x_{k+1} = x` (the
-    /// feedback law evaluated at `x`).
-    #[allow(clippy::too_many_arguments)]
-    fn interval_residual(
-        &self,
-        i: usize,
-        k: usize,
-        sim: &ParticleSim<'_>,
-        x_k: &[f64; NX],
-        xp_k: &[f64; NX],
-        x: &[f64; NX],
-        kappa: f64,
-    ) -> f64 {
-        self.interval_eval(i, k, sim, x_k, xp_k, x, kappa).worst
-    }
-
     /// Particle `i`'s interval `k` evaluated at `x_{k+1} = x` (see [`IntervalEval`]).
     #[allow(clippy::too_many_arguments)]
     fn interval_eval(
@@ -725,7 +709,7 @@ impl Ocp {
             let mut t = 1.0;
             loop {
                 *x = std::array::from_fn(|r| x0[r] - t * step[r]);
-                let r = self.interval_residual(i, k, sim, x_k, xp_k, x, kappa);
+                let r = self.interval_eval(i, k, sim, x_k, xp_k, x, kappa).worst;
                 if r < worst || t < 1.0 / 16.0 {
                     break;
                 }
