@@ -431,9 +431,9 @@ impl Ocp {
     /// iterate this assembler was last linearized at. Each interval is solved by the chord
     /// method first: Newton with the iteration matrix of the linearization (the trial is a
     /// fraction of a QP step away from it), which needs no derivatives and no factorization
-    /// (the linearization factored its matrices, once for all the trials). Where the chord iteration does not contract (a particle
-    /// that starts to slide), the interval is solved by full Newton from the same predictor
-    /// instead. Both stop at the same residual tolerance, so the trajectories agree with
+    /// (the linearization factored its matrices, once for all the trials). Where the chord
+    /// iteration does not contract (a particle that starts to slide), the interval is solved
+    /// by full Newton from the same predictor instead. Both stop at the same residual tolerance, so the trajectories agree with
     /// [`Ocp::simulate_particles_on`]'s to that tolerance, amplified by the particles' own
     /// sensitivity (docs/mpc.md, "The chord method at the trials").
     pub fn simulate_trial_particles_on(
@@ -652,9 +652,20 @@ impl Ocp {
         x: &[f64; NX],
         kappa: f64,
     ) -> IntervalEval {
-        let h = 0.5 * self.settings.ds_m;
         let (u, _) = self.particle_control(i, k + 1, x, sim);
         let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], kappa);
+        self.trapezoid_residual(x_k, xp_k, x, xp)
+    }
+
+    /// The trapezoidal residual of an interval from `(x_k, x'_k)` to `(x, x')`.
+    fn trapezoid_residual(
+        &self,
+        x_k: &[f64; NX],
+        xp_k: &[f64; NX],
+        x: &[f64; NX],
+        xp: [f64; NX],
+    ) -> IntervalEval {
+        let h = 0.5 * self.settings.ds_m;
         let f = VecX::from_fn(|r, _| x[r] - x_k[r] - h * (xp_k[r] + xp[r]));
         let worst = (0..NX).fold(0.0_f64, |a, r| a.max((f[r] / self.scale.x[r]).abs()));
         IntervalEval {
@@ -690,8 +701,8 @@ impl Ocp {
         for _ in 0..16 {
             let (u, slope) = self.particle_control(i, k + 1, x, sim);
             let lin = trapezoid::linearize_node(&self.veh, x, &u, &theta, kappa);
-            let f = VecX::from_fn(|r, _| x[r] - x_k[r] - h * (xp_k[r] + lin.xp[r]));
-            let worst = (0..NX).fold(0.0_f64, |a, r| a.max((f[r] / self.scale.x[r]).abs()));
+            let IntervalEval { f, worst, .. } =
+                self.trapezoid_residual(x_k, xp_k, x, lin.xp.into());
             if !worst.is_finite() {
                 return None;
             }

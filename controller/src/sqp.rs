@@ -26,7 +26,7 @@ pub struct SqpSettings {
     pub armijo: f64,
     /// Backtracking factor.
     pub backtrack: f64,
-    /// Largest number of step halvings before the shortest step is taken anyway.
+    /// Largest number of step reductions before the shortest step is taken anyway.
     pub max_backtracks: u32,
     /// Backtrack to the minimizer of the quadratic through `φ(0)`, `φ'(0)` and the rejected
     /// trial's `φ(α)`, kept within `[0.1 α, backtrack · α]` (N&W §3.5), instead of by the
