@@ -168,9 +168,11 @@ pub struct StageStats {
     pub linearize: Percentiles,
     pub qp_solve: Percentiles,
     pub line_search: Percentiles,
-    /// QP iterations per tick: mean and largest.
+    /// QP iterations per tick (of its last SQP iteration): mean and largest.
     pub qp_iterations_mean: f64,
     pub qp_iterations_max: u32,
+    /// SQP iterations per tick: mean.
+    pub sqp_iterations_mean: f64,
 }
 
 /// Tick statistics of a run.
@@ -376,6 +378,7 @@ pub fn run_with_faults(
         Vec::with_capacity(16_384),
         Vec::with_capacity(16_384),
     );
+    let mut sqp_iterations = 0u64;
     let mut fresh = 0;
     let (mut qp_infeasible, mut qp_limit, mut qp_other) = (0, 0, 0);
     let capacity = if spec.trace_every_ms > 0 {
@@ -468,6 +471,7 @@ pub fn run_with_faults(
             qp_ns.push(plan.times.solve_ns);
             ls_ns.push(plan.times.line_search_ns);
             qp_iters.push(plan.qp_iterations);
+            sqp_iterations += u64::from(plan.sqp_iterations);
             if plan.status.is_fresh() {
                 fresh += 1;
             } else {
@@ -590,6 +594,7 @@ pub fn run_with_faults(
             qp_iterations_mean: qp_iters.iter().map(|&v| v as f64).sum::<f64>()
                 / qp_iters.len().max(1) as f64,
             qp_iterations_max: qp_iters.iter().copied().max().unwrap_or(0),
+            sqp_iterations_mean: sqp_iterations as f64 / qp_iters.len().max(1) as f64,
         },
     };
     result.trace = trace;

@@ -18,6 +18,8 @@ pub struct ShadowTimes {
     pub solve_ns: Vec<u64>,
     pub line_search_ns: Vec<u64>,
     pub qp_iterations: Vec<u32>,
+    /// SQP iterations of each tick.
+    pub sqp_iterations: Vec<u32>,
     /// The states the shadow planner ticked on (to replay them offline, e.g. in
     /// `controller/benches/ra_tick.rs`).
     pub states: Vec<[f64; NX]>,
@@ -50,6 +52,7 @@ impl Shadow {
             solve_ns: Vec::with_capacity(capacity),
             line_search_ns: Vec::with_capacity(capacity),
             qp_iterations: Vec::with_capacity(capacity),
+            sqp_iterations: Vec::with_capacity(capacity),
             states: Vec::with_capacity(capacity),
             fresh: 0,
         };
@@ -83,6 +86,7 @@ impl Planner for Shadow {
             t.solve_ns.push(p.times.solve_ns);
             t.line_search_ns.push(p.times.line_search_ns);
             t.qp_iterations.push(p.qp_iterations);
+            t.sqp_iterations.push(p.sqp_iterations);
             t.states.push(*state);
             t.fresh += u64::from(p.status.is_fresh());
         }

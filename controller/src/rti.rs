@@ -57,8 +57,10 @@ pub struct Plan {
     pub alpha: f64,
     /// ∞-norm of the scaled step taken, `α ‖Δ‖_∞` (zero at a fixed point).
     pub step: f64,
-    /// QP iterations this tick.
+    /// QP iterations of this tick's last SQP iteration.
     pub qp_iterations: u32,
+    /// SQP iterations this tick ran.
+    pub sqp_iterations: u32,
     /// Largest scaled dynamics defect of the new iterate.
     pub max_defect: f64,
     /// Particles whose re-simulation failed this tick (they spin or leave the model's range).
@@ -83,6 +85,7 @@ impl Plan {
             alpha: 0.0,
             step: 0.0,
             qp_iterations: 0,
+            sqp_iterations: 0,
             max_defect: 0.0,
             particles_lost: 0,
             times: StageTimes::default(),
@@ -215,6 +218,7 @@ impl<B: QpBackend> Rti<B> {
         let start = Instant::now();
         if !state_is_plausible(state) {
             self.plan.status = PlanStatus::HeldInvalidState;
+            self.plan.sqp_iterations = 0;
             self.plan.tick_ns = start.elapsed().as_nanos() as u64;
             return &self.plan;
         }
@@ -245,11 +249,13 @@ impl<B: QpBackend> Rti<B> {
         self.it.u[0] = u_init;
 
         let mut report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+        let mut iterations = 1;
         for _ in 1..self.iterations_per_tick {
             if report.status != SqpStatus::IterationLimit {
                 break;
             }
             report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+            iterations += 1;
         }
         self.initialized = true;
         self.plan.s0 = s0;
@@ -271,6 +277,7 @@ impl<B: QpBackend> Rti<B> {
         self.plan.alpha = report.alpha;
         self.plan.step = report.alpha * report.step_norm;
         self.plan.qp_iterations = report.qp_iterations;
+        self.plan.sqp_iterations = iterations;
         self.plan.max_defect = report.eval.max_defect;
         self.plan.particles_lost = report.particles_lost;
         self.plan.times = report.times;

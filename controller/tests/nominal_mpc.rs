@@ -229,7 +229,14 @@ fn more_sqp_iterations_per_tick_converge_further() {
         let mut r = rti();
         r.set_iterations_per_tick(iterations);
         r.prime(&state, 60);
-        last_step.push(r.tick(&moved).step);
+        let plan = r.tick(&moved);
+        last_step.push(plan.step);
+        // the tick says how many it ran: all of them, as it had not converged
+        assert_eq!(
+            plan.sqp_iterations as usize, iterations,
+            "{:?}",
+            plan.status
+        );
     }
     assert!(
         last_step[1] < 0.1 * last_step[0],

@@ -114,6 +114,9 @@ pub struct Report {
     pub line_search: Percentiles,
     pub qp_iterations_mean: f64,
     pub qp_iterations_max: u32,
+    /// SQP iterations per tick, mean (fewer than `iterations_per_tick` where a tick
+    /// converged, failed or stopped after a short step).
+    pub sqp_iterations_mean: f64,
 }
 
 /// Run the benchmark and return its report.
@@ -172,6 +175,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         line_search: t.stages.line_search,
         qp_iterations_mean: t.stages.qp_iterations_mean,
         qp_iterations_max: t.stages.qp_iterations_max,
+        sqp_iterations_mean: t.stages.sqp_iterations_mean,
     })
 }
 
@@ -239,6 +243,8 @@ fn shadow(
         qp_iterations_mean: iters.iter().map(|&i| f64::from(i)).sum::<f64>()
             / iters.len().max(1) as f64,
         qp_iterations_max: iters.iter().copied().max().unwrap_or(0),
+        sqp_iterations_mean: t.sqp_iterations.iter().map(|&i| f64::from(i)).sum::<f64>()
+            / t.sqp_iterations.len().max(1) as f64,
     })
 }
 
@@ -471,8 +477,8 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         );
     }
     println!(
-        "QP iterations per tick: mean {:.1}, max {}",
-        r.qp_iterations_mean, r.qp_iterations_max
+        "QP iterations per QP (each tick's last): mean {:.1}, max {}; SQP iterations per tick: mean {:.2}",
+        r.qp_iterations_mean, r.qp_iterations_max, r.sqp_iterations_mean
     );
     Ok(())
 }
