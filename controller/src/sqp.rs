@@ -246,7 +246,9 @@ impl<B: QpBackend> Sqp<B> {
 
         let t = Instant::now();
         let span = tracing::info_span!("sqp.qp_solve").entered();
-        let qp_status = self.backend.solve(&self.qp, &mut self.sol);
+        let qp_status = self
+            .backend
+            .solve_on(&self.qp, &mut self.sol, self.worker.as_ref());
         drop(span);
         times.solve_ns = elapsed_ns(t);
         report.qp_status = qp_status;
@@ -292,7 +294,9 @@ impl<B: QpBackend> Sqp<B> {
             };
             if attempt == 0 && !armijo(phi, 1.0) && self.settings.second_order_correction {
                 ocp.second_order_correction(&self.trial, reference, &mut self.qp);
-                let soc_status = self.backend.solve(&self.qp, &mut self.sol_soc);
+                let soc_status =
+                    self.backend
+                        .solve_on(&self.qp, &mut self.sol_soc, self.worker.as_ref());
                 if soc_status.is_usable() {
                     ocp.apply_step(it, &self.sol_soc, 1.0, &mut self.trial);
                     let soc_eval = ocp.evaluate(&self.trial, reference);

@@ -41,6 +41,7 @@ pub mod clarabel;
 pub mod condensed_ipm;
 pub mod kkt;
 
+use crate::worker::Worker;
 use model::{NU, NX};
 use nalgebra::{SMatrix, SVector};
 
@@ -466,6 +467,13 @@ pub trait QpBackend {
 
     /// Solve `qp` into `sol`. Problem values may change between calls; dimensions may not.
     fn solve(&mut self, qp: &MpcQp, sol: &mut QpSolution) -> QpStatus;
+
+    /// [`QpBackend::solve`] with a helper thread for the work that splits: the result must be
+    /// bit for bit `solve`'s. The default does not use it.
+    fn solve_on(&mut self, qp: &MpcQp, sol: &mut QpSolution, worker: Option<&Worker>) -> QpStatus {
+        let _ = worker;
+        self.solve(qp, sol)
+    }
 
     /// A short name for reports.
     fn name(&self) -> &'static str;

@@ -20,23 +20,30 @@
 
 use model::{NU, NX};
 
-use super::kernels::{self, gemm_nt, gram_lower};
+use super::kernels::{self, gemm_nt, gram_lower_on};
 use super::workspace::IpmWorkspace;
 use crate::qp::{MatXU, MatXX, MpcQp, VecX};
+use crate::worker::Worker;
 
 /// A `C` block was singular.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SingularDynamics;
 
 /// Condense `qp` into `ws.h`, `ws.f`, `ws.at` and the sides' right-hand sides and mask.
-pub fn condense_in_place(ws: &mut IpmWorkspace, qp: &MpcQp) -> Result<(), SingularDynamics> {
+/// With `worker`, the chains' Gram updates split their output columns with it
+/// ([`kernels::gram_lower_on`]; the same bits).
+pub fn condense_in_place(
+    ws: &mut IpmWorkspace,
+    qp: &MpcQp,
+    worker: Option<&Worker>,
+) -> Result<(), SingularDynamics> {
     let l = ws.layout;
     ws.h.fill(0.0);
     ws.f.fill(0.0);
     ws.f0 = 0.0;
-    nominal_chain(ws, qp)?;
+    nominal_chain(ws, qp, worker)?;
     for i in 1..=l.m {
-        particle_chain(ws, qp, i)?;
+        particle_chain(ws, qp, i, worker)?;
     }
     controls_and_risk(ws, qp);
     // full storage: `H w` by columns, and the normal matrix copies it whole anyway
@@ -109,7 +116,11 @@ fn node_cost(
     }
 }
 
-fn nominal_chain(ws: &mut IpmWorkspace, qp: &MpcQp) -> Result<(), SingularDynamics> {
+fn nominal_chain(
+    ws: &mut IpmWorkspace,
+    qp: &MpcQp,
+    worker: Option<&Worker>,
+) -> Result<(), SingularDynamics> {
     let l = ws.layout;
     let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
     ws.c_nom[0] = VecX::zeros();
@@ -195,7 +206,8 @@ fn nominal_chain(ws: &mut IpmWorkspace, qp: &MpcQp) -> Result<(), SingularDynami
         nominal_hessian_backward(ws, qp, &mut h);
         ws.h = h;
     } else {
-        gram_lower(
+        gram_lower_on(
+            worker,
             ws.isa,
             &mut ws.h,
             ld,
@@ -265,7 +277,12 @@ fn nominal_hessian_backward(ws: &IpmWorkspace, qp: &MpcQp, h: &mut [f64]) {
     }
 }
 
-fn particle_chain(ws: &mut IpmWorkspace, qp: &MpcQp, i: usize) -> Result<(), SingularDynamics> {
+fn particle_chain(
+    ws: &mut IpmWorkspace,
+    qp: &MpcQp,
+    i: usize,
+    worker: Option<&Worker>,
+) -> Result<(), SingularDynamics> {
     let l = ws.layout;
     let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
     let cv = qp.cvar.as_ref().expect("particles have CVaR data");
@@ -339,7 +356,8 @@ fn particle_chain(ws: &mut IpmWorkspace, qp: &MpcQp, i: usize) -> Result<(), Sin
             true,
         );
     }
-    gram_lower(
+    gram_lower_on(
+        worker,
         ws.isa,
         &mut ws.h,
         ld,
@@ -425,6 +443,7 @@ fn sides(ws: &mut IpmWorkspace, qp: &MpcQp) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::kernels::gram_lower;
     use super::*;
     use crate::qp::{DynBlock, InitialNode, QpDims, QpSolution, VecU};
 
@@ -463,7 +482,7 @@ mod tests {
                 *hx = VecX::from_fn(|_, _| lcg(&mut s) + 0.5);
             }
             let mut ws = IpmWorkspace::new(&dims);
-            condense_in_place(&mut ws, &qp).unwrap();
+            condense_in_place(&mut ws, &qp, None).unwrap();
             let l = ws.layout;
             let mut gram = vec![0.0; l.ld * l.ld];
             let shape = l.chain_shape();
@@ -516,7 +535,7 @@ mod tests {
                 };
             }
             let mut ws = IpmWorkspace::new(&dims);
-            condense_in_place(&mut ws, &qp).unwrap();
+            condense_in_place(&mut ws, &qp, None).unwrap();
             let l = ws.layout;
             let w: Vec<f64> = (0..l.nw).map(|_| lcg(&mut s)).collect();
             let mut sol = QpSolution::new(&dims);

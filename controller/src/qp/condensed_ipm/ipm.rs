@@ -57,6 +57,7 @@ use super::kernels;
 use super::normal;
 use super::rows::Rows;
 use super::workspace::{Direction, IpmWorkspace};
+use crate::worker::Worker;
 
 /// How the iteration ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -440,10 +441,10 @@ fn centrality_correctors(
 }
 
 /// Cold start (module docs). False if the `D = I` normal matrix cannot be factored.
-fn cold_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
+fn cold_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings, worker: Option<&Worker>) -> bool {
     let l = ws.layout;
     ws.d.copy_from_slice(&ws.on);
-    if normal::factor(ws, set.regularization, 4).is_err() {
+    if normal::factor(ws, set.regularization, 4, worker).is_err() {
         return false;
     }
     for s in 0..l.sides {
@@ -551,9 +552,13 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
 }
 
 /// Run the method on the condensed QP in `ws`; returns the outcome and the iterations taken.
-pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) {
+pub fn run(
+    ws: &mut IpmWorkspace,
+    set: &CondensedIpmSettings,
+    worker: Option<&Worker>,
+) -> (Outcome, u32) {
     ws.stats = Default::default();
-    let started = (set.warm_start && warm_start(ws, set)) || cold_start(ws, set);
+    let started = (set.warm_start && warm_start(ws, set)) || cold_start(ws, set, worker);
     if !started {
         return (Outcome::NumericalError, 0);
     }
@@ -609,7 +614,7 @@ pub fn run(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> (Outcome, u32) 
                 Outcome::MaxIterations
             };
         }
-        if normal::factor(ws, set.regularization, 4).is_err() {
+        if normal::factor(ws, set.regularization, 4, worker).is_err() {
             break if reduced(&m) {
                 Outcome::AlmostSolved
             } else {
@@ -716,13 +721,13 @@ mod tests {
         for (n, m, nr) in [(2, 0, 1), (3, 1, 2), (4, 3, 1), (5, 2, 0)] {
             let qp = random_qp(n, m, nr, &mut seed);
             let mut ws = IpmWorkspace::new(&qp.dims);
-            condense_in_place(&mut ws, &qp).unwrap();
+            condense_in_place(&mut ws, &qp, None).unwrap();
             let l = ws.layout;
             for s in 0..l.sides {
                 // weights over many orders of magnitude, as near a solution
                 ws.d[s] = ws.on[s] * 10f64.powf(18.0 * (lcg(&mut seed) + 0.5) - 8.0);
             }
-            normal::factor(&mut ws, 0.0, 0).unwrap();
+            normal::factor(&mut ws, 0.0, 0, None).unwrap();
             let nw = l.nw;
             let mut dense = vec![0.0; nw * nw];
             let mut e = vec![0.0; nw];

@@ -15,6 +15,10 @@
 //! twice: portable (`a·b + c`, SSE2 on x86-64) and, on x86-64 CPUs that have them, with AVX2
 //! and FMA enabled (`mul_add`, four lanes). [`Isa::detect`] picks one at setup.
 
+use std::ops::Range;
+
+use crate::worker::Worker;
+
 /// Rows of an output tile (two AVX2 registers).
 pub const MR: usize = 8;
 /// Columns of an output tile.
@@ -236,6 +240,10 @@ impl Staircase {
 /// in the L2 cache while every tile of `C` goes over them.
 const KC: usize = 256;
 
+/// [`gram_lower`]'s tiles in the output columns `cols` (a range of multiples of [`MR`]), with
+/// `c` holding those columns only (column `cols.start` first). Each tile is accumulated over
+/// the same passes in the same order whatever the range, so splitting the columns between
+/// calls changes no bit of the result.
 #[inline(always)]
 fn gram_lower_impl<F: Madd, const N: usize>(
     c: &mut [f64],
@@ -245,6 +253,7 @@ fn gram_lower_impl<F: Madd, const N: usize>(
     lda: usize,
     w: &[f64],
     shape: Staircase,
+    cols: Range<usize>,
 ) {
     let end = shape.cols();
     for k0 in (0..end).step_by(KC) {
@@ -254,12 +263,30 @@ fn gram_lower_impl<F: Madd, const N: usize>(
             if r0 >= k1 {
                 continue;
             }
-            for cj in (0..ci + MR).step_by(N) {
+            for cj in (cols.start..(ci + MR).min(cols.end)).step_by(N) {
                 let t = tile::<F, true, N>(a, lda, ci, a, lda, cj, w, r0, k1);
-                store(c, ldc, ci, cj, &t, 1.0, true);
+                store(c, ldc, ci, cj - cols.start, &t, 1.0, true);
             }
         }
     }
+}
+
+/// The work of [`gram_lower`]'s output column blocks `[0, split)` and `[split, rows)` is about
+/// equal at the returned `split` (a multiple of [`MR`]; work ∝ tiles × their depth).
+pub fn gram_split(rows: usize, shape: Staircase) -> usize {
+    let rows = round_up(rows, MR);
+    let depth = |ci: usize| shape.cols() - shape.first_col(ci).min(shape.cols());
+    // work of column block cj: every row block ci ≥ cj, each of depth(ci)
+    let work = |cj: usize| (cj..rows).step_by(MR).map(depth).sum::<usize>();
+    let total: usize = (0..rows).step_by(MR).map(work).sum();
+    let mut acc = 0;
+    for cj in (0..rows).step_by(MR) {
+        acc += work(cj);
+        if 2 * acc >= total {
+            return cj + MR;
+        }
+    }
+    rows
 }
 
 /// `C[0..rows, 0..cols] (+)= alpha · A[0..rows, 0..depth] · B[0..cols, 0..depth]ᵀ`; overwrites
@@ -310,28 +337,75 @@ pub fn gram_lower(
     w: &[f64],
     shape: Staircase,
 ) {
+    gram_lower_cols(isa, c, ldc, rows, a, lda, w, shape, 0..round_up(rows, MR));
+}
+
+/// [`gram_lower`] with its output columns split at [`gram_split`] between the calling thread
+/// and `worker` (the calling thread alone without one): bit for bit the same result.
+#[allow(clippy::too_many_arguments)]
+pub fn gram_lower_on(
+    worker: Option<&Worker>,
+    isa: Isa,
+    c: &mut [f64],
+    ldc: usize,
+    rows: usize,
+    a: &[f64],
+    lda: usize,
+    w: &[f64],
+    shape: Staircase,
+) {
+    let end = round_up(rows, MR);
+    let split = gram_split(rows, shape);
+    match worker {
+        Some(wk) if split < end => {
+            let (left, right) = c.split_at_mut(split * ldc);
+            wk.join(
+                || gram_lower_cols(isa, right, ldc, rows, a, lda, w, shape, split..end),
+                || gram_lower_cols(isa, left, ldc, rows, a, lda, w, shape, 0..split),
+            );
+        }
+        _ => gram_lower(isa, c, ldc, rows, a, lda, w, shape),
+    }
+}
+
+/// [`gram_lower`] for the output columns `cols` only (multiples of [`MR`]), `c` holding those
+/// columns (column `cols.start` first): bit for bit the same entries, so two calls on
+/// disjoint column ranges, e.g. on two threads, compute `gram_lower`'s result.
+#[allow(clippy::too_many_arguments)]
+pub fn gram_lower_cols(
+    isa: Isa,
+    c: &mut [f64],
+    ldc: usize,
+    rows: usize,
+    a: &[f64],
+    lda: usize,
+    w: &[f64],
+    shape: Staircase,
+    cols: Range<usize>,
+) {
     debug_assert!(w.len() >= shape.cols());
+    debug_assert!(cols.start.is_multiple_of(MR) && cols.end.is_multiple_of(MR));
     let rows = round_up(rows, MR);
     match isa {
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2Fma => {
             // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
-            unsafe { avx2::gram_lower(c, ldc, rows, a, lda, w, shape) }
+            unsafe { avx2::gram_lower(c, ldc, rows, a, lda, w, shape, cols) }
         }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => {
             // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
-            unsafe { avx512::gram_lower(c, ldc, rows, a, lda, w, shape) }
+            unsafe { avx512::gram_lower(c, ldc, rows, a, lda, w, shape, cols) }
         }
-        _ => gram_lower_impl::<Unfused, NR>(c, ldc, rows, a, lda, w, shape),
+        _ => gram_lower_impl::<Unfused, NR>(c, ldc, rows, a, lda, w, shape, cols),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{
-        Fused, NR, Staircase, axpy_impl, axpys_impl, cholesky_impl, cholesky_solve_impl, dot_impl,
-        dots_impl, gemm_nt_impl, gemv_impl, gram_lower_impl,
+        Fused, NR, Range, Staircase, axpy_impl, axpys_impl, cholesky_impl, cholesky_solve_impl,
+        dot_impl, dots_impl, gemm_nt_impl, gemv_impl, gram_lower_impl,
     };
 
     #[target_feature(enable = "avx2,fma")]
@@ -403,6 +477,7 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn gram_lower(
         c: &mut [f64],
         ldc: usize,
@@ -411,14 +486,15 @@ mod avx2 {
         lda: usize,
         w: &[f64],
         shape: Staircase,
+        cols: Range<usize>,
     ) {
-        gram_lower_impl::<Fused, NR>(c, ldc, rows, a, lda, w, shape);
+        gram_lower_impl::<Fused, NR>(c, ldc, rows, a, lda, w, shape, cols);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::{Fused, NR_WIDE, Staircase, cholesky_impl, gemm_nt_impl, gram_lower_impl};
+    use super::{Fused, NR_WIDE, Range, Staircase, cholesky_impl, gemm_nt_impl, gram_lower_impl};
 
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) fn cholesky_in_place(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
@@ -445,6 +521,7 @@ mod avx512 {
     }
 
     #[target_feature(enable = "avx512f,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn gram_lower(
         c: &mut [f64],
         ldc: usize,
@@ -453,8 +530,9 @@ mod avx512 {
         lda: usize,
         w: &[f64],
         shape: Staircase,
+        cols: Range<usize>,
     ) {
-        gram_lower_impl::<Fused, NR_WIDE>(c, ldc, rows, a, lda, w, shape);
+        gram_lower_impl::<Fused, NR_WIDE>(c, ldc, rows, a, lda, w, shape, cols);
     }
 }
 
@@ -955,6 +1033,60 @@ mod tests {
     }
 
     #[test]
+    fn the_gram_split_by_output_columns_is_the_gram_bit_for_bit() {
+        let worker = crate::worker::Worker::start().unwrap();
+        let mut s = 9;
+        for isa in isas() {
+            // the IPM's shape (N = 32 steps, nr + M columns each, M full ones) and a small one
+            for (shape, full) in [
+                (
+                    Staircase {
+                        per_step: 11,
+                        rows_per_step: 3,
+                        steps: 32,
+                        tail: 10,
+                    },
+                    97,
+                ),
+                (
+                    Staircase {
+                        per_step: 8,
+                        rows_per_step: 3,
+                        steps: 7,
+                        tail: 0,
+                    },
+                    21,
+                ),
+            ] {
+                let ld = round_up(full, MR);
+                let mut a = vec![0.0; ld * shape.cols()];
+                for c in 0..shape.cols() {
+                    for i in 0..shape.len(c, full) {
+                        a[c * ld + i] = lcg(&mut s);
+                    }
+                }
+                let w: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s)).collect();
+                let start: Vec<f64> = (0..ld * ld).map(|_| lcg(&mut s)).collect();
+                let mut whole = start.clone();
+                gram_lower(isa, &mut whole, ld, full, &a, ld, &w, shape);
+                let mut on_two = start.clone();
+                gram_lower_on(Some(&worker), isa, &mut on_two, ld, full, &a, ld, &w, shape);
+                assert_eq!(whole, on_two, "{isa:?}: on two threads");
+                let split = gram_split(full, shape);
+                assert!(split > 0 && split < ld, "split {split} of {ld}");
+                // any split, in column blocks of MR
+                for at in (0..=ld).step_by(MR) {
+                    let mut parts = start.clone();
+                    let (left, right) = parts.split_at_mut(at * ld);
+                    gram_lower_cols(isa, right, ld, full, &a, ld, &w, shape, at..ld);
+                    gram_lower_cols(isa, left, ld, full, &a, ld, &w, shape, 0..at);
+                    assert_eq!(whole, parts, "{isa:?}: split at {at}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn staircase_gram_matches_naive() {
         let mut s = 2;
         for isa in isas() {
@@ -1080,6 +1212,70 @@ mod bench {
                 dt * 1e3,
                 fl / dt * 1e-9
             );
+            let worker = crate::worker::Worker::start().unwrap();
+            for (label, shape, rows) in [
+                ("IPM, M = 100", shape, full),
+                (
+                    "IPM, M = 10",
+                    Staircase {
+                        per_step: 11,
+                        tail: 10,
+                        ..shape
+                    },
+                    full,
+                ),
+                (
+                    "a chain",
+                    Staircase {
+                        per_step: 8,
+                        tail: 0,
+                        ..shape
+                    },
+                    96,
+                ),
+            ] {
+                let t = std::time::Instant::now();
+                for _ in 0..reps {
+                    gram_lower(isa, &mut k, ld, rows, &a, ld, &w, shape);
+                }
+                let one = t.elapsed().as_secs_f64() / reps as f64;
+                let t = std::time::Instant::now();
+                for _ in 0..reps {
+                    gram_lower_on(Some(&worker), isa, &mut k, ld, rows, &a, ld, &w, shape);
+                }
+                let two = t.elapsed().as_secs_f64() / reps as f64;
+                println!(
+                    "  {label}: one thread {:.1} µs, two {:.1} µs",
+                    one * 1e6,
+                    two * 1e6
+                );
+                let split = gram_split(rows, shape);
+                let t = std::time::Instant::now();
+                for _ in 0..reps {
+                    gram_lower_cols(isa, &mut k, ld, rows, &a, ld, &w, shape, 0..split);
+                }
+                let left = t.elapsed().as_secs_f64() / reps as f64;
+                let t = std::time::Instant::now();
+                for _ in 0..reps {
+                    gram_lower_cols(
+                        isa,
+                        &mut k,
+                        ld,
+                        rows,
+                        &a,
+                        ld,
+                        &w,
+                        shape,
+                        split..round_up(rows, MR),
+                    );
+                }
+                let right = t.elapsed().as_secs_f64() / reps as f64;
+                println!(
+                    "    halves at {split}: {:.1} + {:.1} µs",
+                    left * 1e6,
+                    right * 1e6
+                );
+            }
             let rows = Staircase { tail: 0, ..shape };
             let x = vec![0.3; ld];
             let mut t = vec![0.0; shape.cols()];

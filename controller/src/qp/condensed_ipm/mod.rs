@@ -43,6 +43,7 @@ use std::time::Instant;
 use model::vehicle::ix;
 
 use super::{InitialNode, MpcQp, QpBackend, QpDims, QpSolution, QpStatus, SetupError, kkt};
+use crate::worker::Worker;
 use ipm::Outcome;
 
 /// Settings of [`CondensedIpm`].
@@ -251,6 +252,12 @@ impl QpBackend for CondensedIpm {
     /// `objective`); otherwise `sol` holds the last iterate, with a NaN `objective` when
     /// infeasible.
     fn solve(&mut self, qp: &MpcQp, sol: &mut QpSolution) -> QpStatus {
+        self.solve_on(qp, sol, None)
+    }
+
+    /// [`QpBackend::solve`]; with `worker`, the Gram updates of condensing and of every
+    /// normal matrix split their output columns with it (the same bits as one thread).
+    fn solve_on(&mut self, qp: &MpcQp, sol: &mut QpSolution, worker: Option<&Worker>) -> QpStatus {
         if !self.accepts(qp, sol) {
             return QpStatus::InvalidData;
         }
@@ -260,13 +267,13 @@ impl QpBackend for CondensedIpm {
             return QpStatus::PrimalInfeasible;
         }
         let t0 = Instant::now();
-        if condense::condense_in_place(&mut self.ws, qp).is_err() {
+        if condense::condense_in_place(&mut self.ws, qp, worker).is_err() {
             sol.iterations = 0;
             sol.objective = f64::NAN;
             return QpStatus::NumericalError;
         }
         let t1 = Instant::now();
-        let (outcome, iterations) = ipm::run(&mut self.ws, &self.settings);
+        let (outcome, iterations) = ipm::run(&mut self.ws, &self.settings, worker);
         let t2 = Instant::now();
         recover::recover(&mut self.ws, qp, sol);
         let ns = |a: Instant, b: Instant| (b - a).as_nanos() as u64;

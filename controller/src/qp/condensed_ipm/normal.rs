@@ -31,9 +31,10 @@
 //! Cholesky factor.
 
 use super::kernels::{
-    self, MR, cholesky_in_place, cholesky_solve, gram_lower, invert_diagonal_blocks,
+    self, MR, cholesky_in_place, cholesky_solve, gram_lower_on, invert_diagonal_blocks,
 };
 use super::workspace::IpmWorkspace;
+use crate::worker::Worker;
 
 /// The factorization failed even with the largest regularization.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,10 +43,15 @@ pub struct NotPositiveDefinite;
 /// Assemble `K̃` for the side weights `ws.d` (zero on masked sides) and factor it in place in
 /// `ws.k`, adding `reg` to the diagonal; if that fails, retry with `reg` multiplied by 100
 /// up to `retries` times. Returns the regularization that worked.
-pub fn factor(ws: &mut IpmWorkspace, reg: f64, retries: u32) -> Result<f64, NotPositiveDefinite> {
+pub fn factor(
+    ws: &mut IpmWorkspace,
+    reg: f64,
+    retries: u32,
+    worker: Option<&Worker>,
+) -> Result<f64, NotPositiveDefinite> {
     let mut reg = reg;
     for _ in 0..=retries {
-        assemble(ws, reg);
+        assemble(ws, reg, worker);
         let l = ws.layout;
         if cholesky_in_place(ws.isa, &mut ws.k, l.ld, l.nz).is_ok() {
             invert_diagonal_blocks(&ws.k, l.ld, l.nz, &mut ws.inv_diag);
@@ -79,7 +85,7 @@ fn sum_row(ws: &IpmWorkspace, x: &[f64]) -> f64 {
     s
 }
 
-fn assemble(ws: &mut IpmWorkspace, reg: f64) {
+fn assemble(ws: &mut IpmWorkspace, reg: f64, worker: Option<&Worker>) {
     let l = ws.layout;
     let (d, ld) = (&l.dims, l.ld);
     // The kernels read and write the lower triangle and the upper parts of the diagonal
@@ -144,7 +150,8 @@ fn assemble(ws: &mut IpmWorkspace, reg: f64) {
         }
         ws.d_y[l.m] = ws.h_sigma + ws.d[l.sigma_lo] + reg;
     }
-    gram_lower(
+    gram_lower_on(
+        worker,
         ws.isa,
         &mut ws.k,
         ld,
