@@ -45,11 +45,11 @@ pub struct SqpSettings {
     /// particles as variables (multiple shooting, paper §IV); the merit function sees them
     /// as what they are, functions of `(x̄, ū)`.
     pub shoot_particles: bool,
-    /// Threads for the particles' work (simulation, linearization; the QP stays on the
-    /// calling thread): 1 (default) runs everything on the calling thread; 2 starts one
-    /// persistent helper ([`crate::worker`]) in [`Sqp::new`] that takes half of the
-    /// particles, with bit-identical results. Two pay only when the helper has a core of its
-    /// own (docs/mpc.md, "One thread or two").
+    /// Threads for the particles' work (simulation, linearization) and the QP's Gram updates
+    /// ([`QpBackend::solve_on`]): 1 (default) runs everything on the calling thread; 2 starts
+    /// one persistent helper ([`crate::worker`]) in [`Sqp::new`] that takes half of the
+    /// particles and half of each Gram update's output columns, with bit-identical results.
+    /// Two pay only when the helper has a core of its own (docs/mpc.md, "One thread or two").
     pub threads: usize,
 }
 

@@ -47,8 +47,8 @@ pub struct Args {
     /// to `--out`.
     #[arg(long, value_delimiter = ',')]
     pub samples_sweep: Vec<usize>,
-    /// Threads of the risk-averse MPC's particle work (1 or 2; 2 starts one helper thread,
-    /// see `controller::worker`).
+    /// Threads of the risk-averse MPC's particle work and QP Gram updates (1 or 2; 2 starts
+    /// one helper thread, see `controller::worker`; the plans are the same).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
     /// SQP iterations per tick (default: the controller's, 1 nominal, 3 risk-averse; 1 times
