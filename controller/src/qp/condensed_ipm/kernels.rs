@@ -354,18 +354,18 @@ pub fn gram_lower_on(
     w: &[f64],
     shape: Staircase,
 ) {
-    let end = round_up(rows, MR);
-    let split = gram_split(rows, shape);
-    match worker {
-        Some(wk) if split < end => {
+    if let Some(wk) = worker {
+        let (end, split) = (round_up(rows, MR), gram_split(rows, shape));
+        if split < end {
             let (left, right) = c.split_at_mut(split * ldc);
             wk.join(
                 || gram_lower_cols(isa, right, ldc, rows, a, lda, w, shape, split..end),
                 || gram_lower_cols(isa, left, ldc, rows, a, lda, w, shape, 0..split),
             );
+            return;
         }
-        _ => gram_lower(isa, c, ldc, rows, a, lda, w, shape),
     }
+    gram_lower(isa, c, ldc, rows, a, lda, w, shape);
 }
 
 /// [`gram_lower`] for the output columns `cols` only (multiples of [`MR`]), `c` holding those
