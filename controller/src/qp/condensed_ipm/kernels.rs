@@ -273,7 +273,7 @@ fn gram_lower_impl<F: Madd, const N: usize>(
 
 /// The work of [`gram_lower`]'s output column blocks `[0, split)` and `[split, rows)` is about
 /// equal at the returned `split` (a multiple of [`MR`]; work ∝ tiles × their depth).
-pub fn gram_split(rows: usize, shape: Staircase) -> usize {
+fn gram_split(rows: usize, shape: Staircase) -> usize {
     let rows = round_up(rows, MR);
     let depth = |ci: usize| shape.cols() - shape.first_col(ci).min(shape.cols());
     // work of column block cj: every row block ci ≥ cj, each of depth(ci)
@@ -372,7 +372,7 @@ pub fn gram_lower_on(
 /// columns (column `cols.start` first): bit for bit the same entries, so two calls on
 /// disjoint column ranges, e.g. on two threads, compute `gram_lower`'s result.
 #[allow(clippy::too_many_arguments)]
-pub fn gram_lower_cols(
+fn gram_lower_cols(
     isa: Isa,
     c: &mut [f64],
     ldc: usize,
