@@ -7,7 +7,7 @@
 //! so the steady state allocates nothing (`tests/alloc_rti.rs`) and spawns nothing. Each
 //! particle is computed by the same code whichever thread runs it, so the result is
 //! bit-identical to one thread (`tests/ra_fast_paths.rs`). The QP's Gram updates split the
-//! same way, by output columns (`qp::condensed_ipm`, `kernels::gram_lower_on`).
+//! same way, by output columns (`qp::condensed_ipm`, `kernels::gram_lower`).
 //!
 //! The caller waits for the helper by spinning, then yielding. The helper spins for
 //! [`SPIN_BEFORE_PARK`] after a job (the next one of the same SQP iteration usually follows

@@ -20,7 +20,7 @@
 
 use model::{NU, NX};
 
-use super::kernels::{self, gemm_nt, gram_lower_on};
+use super::kernels::{self, gemm_nt, gram_lower};
 use super::workspace::IpmWorkspace;
 use crate::qp::{MatXU, MatXX, MpcQp, VecX};
 use crate::worker::Worker;
@@ -31,7 +31,7 @@ pub struct SingularDynamics;
 
 /// Condense `qp` into `ws.h`, `ws.f`, `ws.at` and the sides' right-hand sides and mask.
 /// With `worker`, the chains' Gram updates split their output columns with it
-/// ([`kernels::gram_lower_on`]; the same bits).
+/// ([`kernels::gram_lower`]; the same bits).
 pub fn condense_in_place(
     ws: &mut IpmWorkspace,
     qp: &MpcQp,
@@ -206,7 +206,7 @@ fn nominal_chain(
         nominal_hessian_backward(ws, qp, &mut h);
         ws.h = h;
     } else {
-        gram_lower_on(
+        gram_lower(
             worker,
             ws.isa,
             &mut ws.h,
@@ -356,7 +356,7 @@ fn particle_chain(
             true,
         );
     }
-    gram_lower_on(
+    gram_lower(
         worker,
         ws.isa,
         &mut ws.h,
@@ -443,7 +443,6 @@ fn sides(ws: &mut IpmWorkspace, qp: &MpcQp) {
 
 #[cfg(test)]
 mod tests {
-    use super::super::kernels::gram_lower;
     use super::*;
     use crate::qp::{DynBlock, InitialNode, QpDims, QpSolution, VecU};
 
@@ -487,6 +486,7 @@ mod tests {
             let mut gram = vec![0.0; l.ld * l.ld];
             let shape = l.chain_shape();
             gram_lower(
+                None,
                 ws.isa,
                 &mut gram,
                 l.ld,

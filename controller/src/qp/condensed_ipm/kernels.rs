@@ -326,24 +326,11 @@ pub fn gemm_nt(
 
 /// Lower triangle (by tiles: some entries above the diagonal are written too) of
 /// `C[0..rows, 0..rows] += Σ_r w_r a_r a_rᵀ`, `a_r` the columns of the staircase `A` (shape
-/// `shape`), skipping the zero part of the staircase. `rows` is rounded up to [`MR`].
-pub fn gram_lower(
-    isa: Isa,
-    c: &mut [f64],
-    ldc: usize,
-    rows: usize,
-    a: &[f64],
-    lda: usize,
-    w: &[f64],
-    shape: Staircase,
-) {
-    gram_lower_cols(isa, c, ldc, rows, a, lda, w, shape, 0..round_up(rows, MR));
-}
-
-/// [`gram_lower`] with its output columns split at [`gram_split`] between the calling thread
-/// and `worker` (the calling thread alone without one): bit for bit the same result.
+/// `shape`), skipping the zero part of the staircase. `rows` is rounded up to [`MR`]. With
+/// `worker`, the output columns are split at [`gram_split`] between the calling thread and
+/// the helper: bit for bit the same result as the calling thread alone.
 #[allow(clippy::too_many_arguments)]
-pub fn gram_lower_on(
+pub fn gram_lower(
     worker: Option<&Worker>,
     isa: Isa,
     c: &mut [f64],
@@ -354,8 +341,9 @@ pub fn gram_lower_on(
     w: &[f64],
     shape: Staircase,
 ) {
+    let end = round_up(rows, MR);
     if let Some(wk) = worker {
-        let (end, split) = (round_up(rows, MR), gram_split(rows, shape));
+        let split = gram_split(rows, shape);
         if split < end {
             let (left, right) = c.split_at_mut(split * ldc);
             wk.join(
@@ -365,7 +353,7 @@ pub fn gram_lower_on(
             return;
         }
     }
-    gram_lower(isa, c, ldc, rows, a, lda, w, shape);
+    gram_lower_cols(isa, c, ldc, rows, a, lda, w, shape, 0..end);
 }
 
 /// [`gram_lower`] for the output columns `cols` only (multiples of [`MR`]), `c` holding those
@@ -1068,9 +1056,9 @@ mod tests {
                 let w: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s)).collect();
                 let start: Vec<f64> = (0..ld * ld).map(|_| lcg(&mut s)).collect();
                 let mut whole = start.clone();
-                gram_lower(isa, &mut whole, ld, full, &a, ld, &w, shape);
+                gram_lower(None, isa, &mut whole, ld, full, &a, ld, &w, shape);
                 let mut on_two = start.clone();
-                gram_lower_on(Some(&worker), isa, &mut on_two, ld, full, &a, ld, &w, shape);
+                gram_lower(Some(&worker), isa, &mut on_two, ld, full, &a, ld, &w, shape);
                 assert_eq!(whole, on_two, "{isa:?}: on two threads");
                 let split = gram_split(full, shape);
                 assert!(split > 0 && split < ld, "split {split} of {ld}");
@@ -1106,7 +1094,7 @@ mod tests {
             }
             let w: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s)).collect();
             let mut c = vec![0.0; ld * ld];
-            gram_lower(isa, &mut c, ld, full, &a, ld, &w, shape);
+            gram_lower(None, isa, &mut c, ld, full, &a, ld, &w, shape);
             for i in 0..full {
                 for j in 0..=i {
                     let e: f64 = (0..shape.cols())
@@ -1204,7 +1192,7 @@ mod bench {
             let reps = 200;
             let t = std::time::Instant::now();
             for _ in 0..reps {
-                gram_lower(isa, &mut k, ld, full, &a, ld, &w, shape);
+                gram_lower(None, isa, &mut k, ld, full, &a, ld, &w, shape);
             }
             let dt = t.elapsed().as_secs_f64() / reps as f64;
             println!(
@@ -1236,12 +1224,12 @@ mod bench {
             ] {
                 let t = std::time::Instant::now();
                 for _ in 0..reps {
-                    gram_lower(isa, &mut k, ld, rows, &a, ld, &w, shape);
+                    gram_lower(None, isa, &mut k, ld, rows, &a, ld, &w, shape);
                 }
                 let one = t.elapsed().as_secs_f64() / reps as f64;
                 let t = std::time::Instant::now();
                 for _ in 0..reps {
-                    gram_lower_on(Some(&worker), isa, &mut k, ld, rows, &a, ld, &w, shape);
+                    gram_lower(Some(&worker), isa, &mut k, ld, rows, &a, ld, &w, shape);
                 }
                 let two = t.elapsed().as_secs_f64() / reps as f64;
                 println!(

@@ -31,7 +31,7 @@
 //! Cholesky factor.
 
 use super::kernels::{
-    self, MR, cholesky_in_place, cholesky_solve, gram_lower_on, invert_diagonal_blocks,
+    self, MR, cholesky_in_place, cholesky_solve, gram_lower, invert_diagonal_blocks,
 };
 use super::workspace::IpmWorkspace;
 use crate::worker::Worker;
@@ -150,7 +150,7 @@ fn assemble(ws: &mut IpmWorkspace, reg: f64, worker: Option<&Worker>) {
         }
         ws.d_y[l.m] = ws.h_sigma + ws.d[l.sigma_lo] + reg;
     }
-    gram_lower_on(
+    gram_lower(
         worker,
         ws.isa,
         &mut ws.k,
