@@ -19,6 +19,12 @@
 //! nonzeros only in the columns of `ū_1..ū_k`, and every kernel skips the zero part, which
 //! saves about two thirds of the work. Measured in `benches/qp_backends.rs`.
 //!
+//! # Why condensing
+//! The particles share all of `ū`, so a Riccati recursion on the uncondensed problem must
+//! carry the stacked state (`8(M + 1) + 1` wide) and its dense cost-to-go: `≈ 80 n²` flops a
+//! stage, quadratic in `M`, where an iteration here is linear in `M`. At `M = 10` one such
+//! sweep takes longer than this whole solve (`tests/riccati_alternative.rs`, docs/mpc.md).
+//!
 //! [`IpmWorkspace::new`] allocates everything at setup; `solve` allocates nothing
 //! (`tests/alloc_condensed_ipm.rs`). The dense products run on register-tiled kernels
 //! (`kernels`), with AVX2/FMA or AVX-512 where the CPU has them.
