@@ -212,6 +212,88 @@ struct ParticleSim<'a> {
     /// step starts from (`[dims.node(i, k)]`): the chord method's (see
     /// [`Ocp::simulate_trial_particles_on`]).
     chord: Option<&'a [ChordLu]>,
+    /// At a trial that is of use only below a merit bound, that bound
+    /// ([`Ocp::simulate_trial_particles_bounded`]).
+    floor: Option<MeritFloor>,
+}
+
+/// A bounded trial's merit `cost + ν·violation`: its part without the particles, the
+/// penalty `ν`, and the bound above which the trial is of no use.
+#[derive(Clone, Copy, Debug)]
+struct MeritFloor {
+    nominal: f64,
+    nu: f64,
+    bound: f64,
+}
+
+/// The largest worst bound excesses `G^i` of the particles simulated so far, for a lower
+/// bound on the sample CVaR (fixed size: no allocation).
+#[derive(Clone, Copy, Debug)]
+struct WorstExcesses {
+    /// The largest `len.min(CAP)` excesses, descending.
+    top: [f64; WorstExcesses::CAP],
+    len: usize,
+}
+
+impl Default for WorstExcesses {
+    fn default() -> Self {
+        Self {
+            top: [f64::NEG_INFINITY; Self::CAP],
+            len: 0,
+        }
+    }
+}
+
+impl WorstExcesses {
+    /// Enough for `Mα ≤ 31` (M = 310 at α = 0.1); beyond, no bound is drawn.
+    const CAP: usize = 32;
+
+    fn insert(&mut self, g: f64) {
+        // NaN is no excess at all; as −∞ it leaves a valid (weaker) bound.
+        let g = if g.is_nan() { f64::NEG_INFINITY } else { g };
+        let kept = self.len.min(Self::CAP);
+        let mut j = kept.min(Self::CAP - 1);
+        if kept == Self::CAP && g <= self.top[j] {
+            self.len += 1;
+            return;
+        }
+        while j > 0 && self.top[j - 1] < g {
+            self.top[j] = self.top[j - 1];
+            j -= 1;
+        }
+        self.top[j] = g;
+        self.len += 1;
+    }
+
+    /// A lower bound on `min_ξ Mα ξ + Σ_i max(0, G^i − ξ)` over all particles (`Mα` =
+    /// `m_alpha`), from those seen so far: the terms of the others are nonnegative, and over
+    /// the ones seen the minimum is the sum of the largest `⌊Mα⌋` excesses plus the fraction
+    /// `Mα − ⌊Mα⌋` of the next (the sample CVaR's upper tail). `−∞` while fewer than `Mα`
+    /// have been seen (the function is then unbounded below).
+    fn cvar_floor(&self, m_alpha: f64) -> f64 {
+        let whole = m_alpha.floor();
+        let frac = m_alpha - whole;
+        let need = whole as usize + usize::from(frac > 0.0);
+        if !(m_alpha.is_finite() && need <= Self::CAP && need <= self.len) {
+            return f64::NEG_INFINITY;
+        }
+        let w = whole as usize;
+        let head: f64 = self.top[..w].iter().sum();
+        if frac > 0.0 {
+            head + frac * self.top[w]
+        } else {
+            head
+        }
+    }
+}
+
+/// What a particle re-simulation did.
+#[derive(Clone, Copy, Debug, Default)]
+struct Simulated {
+    /// Particles lost (see [`Ocp::simulate_particles`]).
+    lost: usize,
+    /// A bounded trial's merit is certain to exceed its bound; the simulation stopped.
+    exceeded: bool,
 }
 
 impl ParticleSim<'_> {
@@ -424,7 +506,8 @@ impl Ocp {
         reference: &Reference,
         worker: Option<&Worker>,
     ) -> usize {
-        self.simulate_iterate(it, reference, false, worker)
+        self.simulate_iterate(it, reference, false, None, worker)
+            .lost
     }
 
     /// [`Ocp::simulate_particles_on`] at a line-search trial `trial` of a step from the
@@ -442,7 +525,37 @@ impl Ocp {
         reference: &Reference,
         worker: Option<&Worker>,
     ) -> usize {
-        self.simulate_iterate(trial, reference, true, worker)
+        self.simulate_iterate(trial, reference, true, None, worker)
+            .lost
+    }
+
+    /// [`Ocp::simulate_trial_particles_on`] for a trial that is of use only if its merit
+    /// `φ = cost + ν·violation` ([`Ocp::evaluate`] after [`Ocp::settle_risk_variables`]) is at
+    /// most `bound`. Returns `None`, the particles partly simulated, as soon as a lower bound
+    /// on `φ` exceeds `bound`: the merit of the nominal chain, the controls and the nominal's
+    /// rows, plus each particle's cost and, for a lost particle, its dynamics defects. Every
+    /// part left out is nonnegative (a simulated particle's defects, below the Newton
+    /// tolerance; the CVaR rows and the elastic slack's cost, which need all particles; the
+    /// cost of the particles not yet simulated: squares and a final time). The trials that
+    /// fail are the expensive ones (particles that slide and are lost), and one lost particle
+    /// is usually enough to show it. With `worker`, each half of the particles stops on its
+    /// own share.
+    pub fn simulate_trial_particles_bounded(
+        &self,
+        trial: &mut Iterate,
+        reference: &Reference,
+        worker: Option<&Worker>,
+        nu: f64,
+        bound: f64,
+    ) -> Option<usize> {
+        let ev = self.evaluate_parts(trial, reference, false);
+        let nominal = ev.cost + nu * ev.violation;
+        if nominal > bound {
+            return None;
+        }
+        let floor = MeritFloor { nominal, nu, bound };
+        let sim = self.simulate_iterate(trial, reference, true, Some(floor), worker);
+        (!sim.exceeded).then_some(sim.lost)
     }
 
     /// The particles of `it` re-simulated from its nominal, by the chord method first when
@@ -452,8 +565,9 @@ impl Ocp {
         it: &mut Iterate,
         reference: &Reference,
         chord: bool,
+        floor: Option<MeritFloor>,
         worker: Option<&Worker>,
-    ) -> usize {
+    ) -> Simulated {
         let n1 = self.dims.horizon + 1;
         let (nominal, particles) = it.x.split_at_mut(n1);
         let sim = ParticleSim {
@@ -463,6 +577,7 @@ impl Ocp {
             s0: it.s0,
             ds: self.settings.ds_m,
             chord: chord.then_some(self.chord_lu.as_slice()),
+            floor,
         };
         self.simulate_split(&sim, particles, None, worker)
     }
@@ -475,7 +590,7 @@ impl Ocp {
         particles: &mut [[f64; NX]],
         cache: Option<CacheSlices<'_>>,
         worker: Option<&Worker>,
-    ) -> usize {
+    ) -> Simulated {
         let (n1, m) = (self.dims.horizon + 1, self.dims.particles);
         match worker {
             Some(w) if m >= 2 => {
@@ -490,12 +605,15 @@ impl Ocp {
                     }
                     None => (None, None),
                 };
-                let mut lost_b = 0;
-                let lost_a = w.join(
-                    || lost_b = self.simulate_range(sim, h + 1..m + 1, xb, cb),
+                let mut b = Simulated::default();
+                let a = w.join(
+                    || b = self.simulate_range(sim, h + 1..m + 1, xb, cb),
                     || self.simulate_range(sim, 1..h + 1, xa, ca),
                 );
-                lost_a + lost_b
+                Simulated {
+                    lost: a.lost + b.lost,
+                    exceeded: a.exceeded || b.exceeded,
+                }
             }
             _ => self.simulate_range(sim, 1..m + 1, particles, cache),
         }
@@ -505,16 +623,19 @@ impl Ocp {
     /// `chains` (`range.len()` chains of `N + 1` nodes, in order), writing each simulated
     /// node's linearization and control-saturation slopes into `lin` and `slopes` (same
     /// layout) when given: they are what [`Ocp::linearize`] computes there, so that it need
-    /// not compute them again. Returns, per particle, whether it was simulated to the end.
+    /// not compute them again. With `sim.floor`, stops as soon as the merit bound is
+    /// exceeded (see [`Ocp::simulate_trial_particles_bounded`]).
     fn simulate_range(
         &self,
         sim: &ParticleSim<'_>,
         range: std::ops::Range<usize>,
         chains: &mut [[f64; NX]],
         mut cache: Option<CacheSlices<'_>>,
-    ) -> usize {
+    ) -> Simulated {
         let n1 = self.dims.horizon + 1;
-        let mut failed = 0;
+        let mut out = Simulated::default();
+        let mut merit = sim.floor.map_or(0.0, |f| f.nominal);
+        let mut worst = WorstExcesses::default();
         for (j, i) in range.enumerate() {
             let chain = &mut chains[j * n1..(j + 1) * n1];
             let c = cache.as_mut().map(|(lin, slopes, fresh)| NodeCache {
@@ -522,9 +643,71 @@ impl Ocp {
                 slopes: &mut slopes[j * n1..(j + 1) * n1],
                 fresh: &mut fresh[j * n1..(j + 1) * n1],
             });
-            failed += usize::from(!self.simulate_particle(i, sim, chain, c));
+            let lost = !self.simulate_particle(i, sim, chain, c);
+            out.lost += usize::from(lost);
+            if let Some(f) = sim.floor {
+                let (part, excess) = self.particle_merit_floor(i, sim, chain, lost, f.nu);
+                merit += part;
+                worst.insert(excess);
+                let m_alpha = self.dims.particles as f64 * self.settings.alpha;
+                let sigma = worst.cvar_floor(m_alpha).max(0.0);
+                if merit + self.settings.cvar_slack_weight * sigma > f.bound {
+                    out.exceeded = true;
+                    return out;
+                }
+            }
         }
-        failed
+        out
+    }
+
+    /// A lower bound on particle `i`'s part of a trial's merit, its chain simulated into `x`
+    /// ([`Ocp::simulate_trial_particles_bounded`]): its cost, as [`Ocp::evaluate`] counts it,
+    /// and, when it was `lost`, `ν` times its dynamics defects. Also returns its worst bound
+    /// excess `G^i` (see [`Ocp::settle_risk_variables`]).
+    fn particle_merit_floor(
+        &self,
+        i: usize,
+        sim: &ParticleSim<'_>,
+        x: &[[f64; NX]],
+        lost: bool,
+        nu: f64,
+    ) -> (f64, f64) {
+        let n = self.dims.horizon;
+        let w = &self.settings.weights;
+        let chain_w = 1.0 / (1 + self.dims.particles) as f64;
+        let mut cost = 0.0;
+        let mut excess = f64::NEG_INFINITY;
+        for (k, xk) in x.iter().enumerate() {
+            let rf = sim.reference.at(self.s_node(sim.s0, k));
+            if k < n {
+                for r in 0..NX {
+                    cost += chain_w * w.q[r] * (xk[r] - rf.x[r]).powi(2);
+                }
+            }
+            if k > 0 {
+                let (mid, half) = mid_half(&rf);
+                excess = excess.max((xk[ix::E] - mid).abs() - half);
+            }
+        }
+        cost += chain_w * w.time * x[n][ix::T];
+        if !lost {
+            return (cost, excess);
+        }
+        let ds = self.settings.ds_m;
+        let mut defects = 0.0;
+        let mut xp_prev = [0.0; NX];
+        for k in 0..=n {
+            let (u, _) = self.particle_control(i, k, &x[k], sim);
+            let xp = vehicle::path_derivative(&self.veh, &x[k], &u, &self.theta[i], sim.kappa(k));
+            if k > 0 {
+                for r in 0..NX {
+                    let f = x[k][r] - x[k - 1][r] - 0.5 * ds * (xp_prev[r] + xp[r]);
+                    defects += (f / self.scale.x[r]).abs();
+                }
+            }
+            xp_prev = xp;
+        }
+        (cost + nu * defects, excess)
     }
 
     /// One particle's re-simulation ([`Ocp::simulate_particles`]) into its chain `x`.
@@ -807,9 +990,12 @@ impl Ocp {
             s0: it.s0,
             ds: self.settings.ds_m,
             chord: None,
+            floor: None,
         };
         let cache = (&mut nodes[n1..], &mut slopes[n1..], &mut fresh[n1..]);
-        let lost = self.simulate_split(&sim, particles, Some(cache), worker);
+        let lost = self
+            .simulate_split(&sim, particles, Some(cache), worker)
+            .lost;
         self.nodes = nodes;
         self.slopes = slopes;
         self.fresh = fresh;
@@ -1169,6 +1355,12 @@ impl Ocp {
     /// Cost and constraint violation of `it` (the merit function's parts), with `reference`.
     /// Evaluates the model once per node; allocates nothing.
     pub fn evaluate(&self, it: &Iterate, reference: &Reference) -> Evaluation {
+        self.evaluate_parts(it, reference, true)
+    }
+
+    /// [`Ocp::evaluate`], or without `particles` only its parts that do not involve them:
+    /// the nominal chain, the controls and the nominal's rows.
+    fn evaluate_parts(&self, it: &Iterate, reference: &Reference, particles: bool) -> Evaluation {
         let (n, m) = (self.dims.horizon, self.dims.particles);
         let w = &self.settings.weights;
         let ds = self.settings.ds_m;
@@ -1183,7 +1375,8 @@ impl Ocp {
                 ev.max_infeasibility = ev.max_infeasibility.max(v);
             }
         };
-        for i in 0..=m {
+        let chains = if particles { m } else { 0 };
+        for i in 0..=chains {
             let mut xp_prev = [0.0; NX];
             for k in 0..=n {
                 let s = self.s_node(it.s0, k);
@@ -1232,7 +1425,7 @@ impl Ocp {
                 ev.cost += w.w[r] * (it.u[k][r] - it.u[k + 1][r]).powi(2) / (ds * ds);
             }
         }
-        if m > 0 {
+        if m > 0 && particles {
             let sum: f64 = it.y.iter().sum();
             let (sigma, w) = (it.sigma, self.settings.cvar_slack_weight);
             let slack = if w > 0.0 { sigma } else { 0.0 };
@@ -1396,4 +1589,52 @@ fn mid_half(rf: &RefPoint) -> (f64, f64) {
         0.5 * (rf.e_max + rf.e_min),
         0.5 * (rf.e_max - rf.e_min).abs(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::WorstExcesses;
+
+    /// `min_ξ Mα ξ + Σ max(0, G^i − ξ)` over the breakpoints, as `settle_risk_variables`
+    /// finds it.
+    fn cvar_by_breakpoints(g: &[f64], m_alpha: f64) -> f64 {
+        let h = |xi: f64| m_alpha * xi + g.iter().map(|gi| (gi - xi).max(0.0)).sum::<f64>();
+        g.iter().map(|&xi| h(xi)).fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn the_cvar_floor_is_the_sample_cvar_of_the_particles_seen_and_bounds_it_for_all() {
+        let mut seed = 7u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
+        };
+        for (m, m_alpha) in [(10, 1.0), (10, 0.5), (100, 10.0), (37, 3.7), (40, 40.0)] {
+            let g: Vec<f64> = (0..m).map(|_| rnd()).collect();
+            let mut worst = WorstExcesses::default();
+            for (seen, &gi) in g.iter().enumerate() {
+                worst.insert(gi);
+                let floor = worst.cvar_floor(m_alpha);
+                let all = cvar_by_breakpoints(&g, m_alpha);
+                if ((seen + 1) as f64) < m_alpha || m_alpha.ceil() as usize > WorstExcesses::CAP {
+                    assert_eq!(floor, f64::NEG_INFINITY, "Mα = {m_alpha}, {seen} seen");
+                    continue;
+                }
+                let exact = cvar_by_breakpoints(&g[..=seen], m_alpha);
+                assert!(
+                    (floor - exact).abs() <= 1e-12 * exact.abs().max(1.0),
+                    "Mα = {m_alpha}, {} seen: {floor} against {exact}",
+                    seen + 1
+                );
+                assert!(floor <= all + 1e-12, "Mα = {m_alpha}: {floor} above {all}");
+            }
+            // With every particle seen, the floor is the sample CVaR itself.
+            if m_alpha.ceil() as usize <= WorstExcesses::CAP {
+                let all = cvar_by_breakpoints(&g, m_alpha);
+                assert!((worst.cvar_floor(m_alpha) - all).abs() <= 1e-12 * all.abs().max(1.0));
+            }
+        }
+    }
 }

@@ -45,6 +45,11 @@ pub struct SqpSettings {
     /// particles as variables (multiple shooting, paper §IV); the merit function sees them
     /// as what they are, functions of `(x̄, ū)`.
     pub shoot_particles: bool,
+    /// With particle shooting: stop simulating a trial's particles as soon as a lower bound
+    /// on its merit shows that it will be rejected and what the next trial will be
+    /// ([`Ocp::simulate_trial_particles_bounded`]). The plans are the same; the rejected
+    /// trials, in which particles slide and are lost, are the line search's most expensive.
+    pub bounded_trials: bool,
     /// Threads for the particles' work (simulation, linearization) and the QP's Gram updates
     /// ([`QpBackend::solve_on`]): 1 (default) runs everything on the calling thread; 2 starts
     /// one persistent helper ([`crate::worker`]) in [`Sqp::new`] that takes half of the
@@ -67,6 +72,7 @@ impl Default for SqpSettings {
             penalty_margin: 2.0,
             second_order_correction: false,
             shoot_particles: true,
+            bounded_trials: true,
             threads: 1,
         }
     }
@@ -106,6 +112,11 @@ pub struct StepReport {
     pub step_norm: f64,
     /// Penalty used in the merit function.
     pub penalty: f64,
+    /// Line-search trials, and of them those whose particle simulation stopped early
+    /// because their merit was certain to exceed the rejection bound
+    /// ([`SqpSettings::bounded_trials`]).
+    pub trials: u32,
+    pub trials_stopped: u32,
     /// Particles whose simulation at the accepted iterate failed (they left the model's
     /// range: they spin); 0 without particle shooting.
     pub particles_lost: u32,
@@ -143,6 +154,22 @@ fn backtrack(settings: &SqpSettings, alpha: f64, rise: f64, slope: f64) -> f64 {
         return halved;
     }
     (-slope / (2.0 * curvature)).clamp(0.1 * alpha, halved)
+}
+
+/// The merit above which a trial at `alpha` is rejected *and* followed by the same next
+/// step as its exact merit would give, so that its particles need not all be simulated
+/// ([`Ocp::simulate_trial_particles_bounded`]): Armijo's test fails, and with interpolated
+/// backtracking the rise is at least `4 |φ'(0)| α`, which puts the quadratic's minimizer at or
+/// below the safeguard `0.1 α` that [`backtrack`] then returns. The margin covers the
+/// different summation order of the bound.
+fn rejection_bound(settings: &SqpSettings, phi0: f64, slope: f64, alpha: f64) -> f64 {
+    let armijo = phi0 + settings.armijo * alpha * slope.min(0.0);
+    let level = if settings.interpolate_backtracking && slope.is_finite() && slope < 0.0 {
+        armijo.max(phi0 - 4.0 * slope * alpha)
+    } else {
+        armijo
+    };
+    level + 1e-9 * phi0.abs().max(1.0)
 }
 
 fn elapsed_ns(t: Instant) -> u64 {
@@ -225,6 +252,8 @@ impl<B: QpBackend> Sqp<B> {
             alpha: 0.0,
             step_norm: 0.0,
             penalty: self.penalty,
+            trials: 0,
+            trials_stopped: 0,
             particles_lost: 0,
             eval: Evaluation::default(),
             times,
@@ -277,14 +306,38 @@ impl<B: QpBackend> Sqp<B> {
         let mut eval = eval0;
         let mut soc_taken = false;
         let mut lost = report.particles_lost;
+        let soc = self.settings.second_order_correction;
         for attempt in 0..=self.settings.max_backtracks {
+            report.trials += 1;
             ocp.apply_step(it, &self.sol, alpha, &mut self.trial);
             if shoot {
-                lost = ocp.simulate_trial_particles_on(
-                    &mut self.trial,
-                    reference,
-                    self.worker.as_ref(),
-                ) as u32;
+                // A trial that may be rejected only needs enough of its particles to show
+                // that it is; the last one is taken whatever its merit, and a full step
+                // with a second-order correction needs its merit.
+                let decidable = self.settings.bounded_trials
+                    && attempt < self.settings.max_backtracks
+                    && !(attempt == 0 && soc);
+                let worker = self.worker.as_ref();
+                if decidable {
+                    let bound = rejection_bound(&self.settings, phi0, slope, alpha);
+                    match ocp.simulate_trial_particles_bounded(
+                        &mut self.trial,
+                        reference,
+                        worker,
+                        nu,
+                        bound,
+                    ) {
+                        Some(l) => lost = l as u32,
+                        None => {
+                            report.trials_stopped += 1;
+                            alpha = backtrack(&self.settings, alpha, bound - phi0, slope);
+                            continue;
+                        }
+                    }
+                } else {
+                    lost =
+                        ocp.simulate_trial_particles_on(&mut self.trial, reference, worker) as u32;
+                }
                 ocp.settle_risk_variables(&mut self.trial, reference);
             }
             eval = ocp.evaluate(&self.trial, reference);
@@ -484,5 +537,39 @@ mod tests {
         assert_eq!(backtrack(&s, 1.0, f64::INFINITY, -1.0), 0.5);
         // Off: halve, whatever the merit.
         assert_eq!(backtrack(&SqpSettings::default(), 1.0, 3.0, -2.0), 0.5);
+    }
+
+    #[test]
+    fn a_merit_above_the_rejection_bound_is_rejected_with_the_bounds_next_step() {
+        // Whatever the merit beyond the bound, Armijo's test fails and the next step is the
+        // one the bound itself gives: stopping a trial there changes nothing.
+        for s in [interpolating(), SqpSettings::default()] {
+            for (phi0, slope, alpha) in [
+                (10.0, -3.0, 1.0),
+                (2e3, -1.5e3, 0.1),
+                (0.5, -1e-6, 1.0 / 64.0),
+                (1.0, 0.2, 1.0),
+                (-4.0, -1.0, 0.5),
+            ] {
+                let bound = rejection_bound(&s, phi0, slope, alpha);
+                let at_bound = backtrack(&s, alpha, bound - phi0, slope);
+                for beyond in [1e-12, 1e-6, 1e-2, 1.0, 1e3, 1e9] {
+                    let phi = bound + beyond * phi0.abs().max(1.0);
+                    let armijo = phi <= phi0 + s.armijo * alpha * slope.min(0.0);
+                    assert!(!armijo, "φ0 = {phi0}, slope = {slope}: φ = {phi} passes");
+                    let next = backtrack(&s, alpha, phi - phi0, slope);
+                    assert_eq!(next, at_bound, "φ0 = {phi0}, slope = {slope}, φ = {phi}");
+                }
+                if s.interpolate_backtracking && slope < 0.0 {
+                    assert_eq!(at_bound, 0.1 * alpha);
+                } else {
+                    assert_eq!(at_bound, 0.5 * alpha);
+                }
+            }
+        }
+        // Below the bound the interpolation still picks its own step.
+        let s = interpolating();
+        let below = rejection_bound(&s, 10.0, -3.0, 1.0) - 5.0;
+        assert!(backtrack(&s, 1.0, below - 10.0, -3.0) > 0.1);
     }
 }

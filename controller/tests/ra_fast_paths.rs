@@ -1,7 +1,8 @@
 //! The risk-averse tick's fast paths compute what the plain ones do: two threads plan
 //! bit-identically to one, the fused shoot-and-linearize gives the iterate and the QP of
-//! simulate → settle → linearize, bit for bit, and the line-search trials' chord simulation
-//! finds full Newton's particles to the Newton tolerance.
+//! simulate → settle → linearize, bit for bit, the line-search trials' chord simulation
+//! finds full Newton's particles to the Newton tolerance, and trials stopped at the merit
+//! bound leave the SQP's steps bit for bit as they were.
 
 mod mpc_support;
 
@@ -188,4 +189,152 @@ fn trial_chord_simulation_finds_the_newton_particles() {
             }
         }
     }
+}
+
+#[test]
+fn a_bounded_trial_stops_only_when_its_merit_exceeds_the_bound() {
+    let mut stopped = 0;
+    for ticks in [3, 40] {
+        let (ra, reference) = warmed_up(10, ticks);
+        let mut ocp = ra.rti().ocp().clone();
+        let mut it = ra.rti().iterate().clone();
+        let dims = *ocp.dims();
+        let mut qp = MpcQp::new(dims).unwrap();
+        ocp.shoot_and_linearize(&mut it, &reference, &mut qp, None);
+        let mut ipm = CondensedIpm::setup(&dims, &Default::default()).unwrap();
+        let mut sol = QpSolution::new(&dims);
+        assert!(ipm.solve(&qp, &mut sol).is_usable());
+        let worker = controller::worker::Worker::start().unwrap();
+        for alpha in [1.0, 0.25, 1.0 / 64.0] {
+            let mut full = it.clone();
+            ocp.apply_step(&it, &sol, alpha, &mut full);
+            let start = full.clone();
+            let lost = ocp.simulate_trial_particles_on(&mut full, &reference, None);
+            ocp.settle_risk_variables(&mut full, &reference);
+            let ev = ocp.evaluate(&full, &reference);
+            for nu in [1.0, 100.0] {
+                let phi = ev.cost + nu * ev.violation;
+                let nominal_only = {
+                    // The bound the nominal part alone already exceeds is not the test.
+                    let mut t = start.clone();
+                    ocp.simulate_trial_particles_bounded(&mut t, &reference, None, nu, f64::MIN)
+                };
+                assert_eq!(nominal_only, None);
+                for rel in [-0.5, -1e-3, 1e-9, 1e-3, 0.5] {
+                    let bound = phi + rel * phi.abs();
+                    for w in [None, Some(&worker)] {
+                        let mut t = start.clone();
+                        let at = format!(
+                            "after {ticks} ticks, α = {alpha}, ν = {nu}, φ = {phi:e}, bound {rel:+e}, worker {}",
+                            w.is_some()
+                        );
+                        match ocp.simulate_trial_particles_bounded(&mut t, &reference, w, nu, bound)
+                        {
+                            None => {
+                                assert!(phi > bound, "{at}: stopped below the bound");
+                                if rel > -0.6 && w.is_none() {
+                                    stopped += 1;
+                                }
+                            }
+                            Some(l) => {
+                                // Run to the end: the very particles of the full trial.
+                                assert_eq!(l, lost, "{at}");
+                                assert_eq!(
+                                    t.x,
+                                    start_simulated(&ocp, &start, &reference).x,
+                                    "{at}"
+                                );
+                                assert!(phi <= bound || rel < 0.0, "{at}");
+                            }
+                        }
+                    }
+                    // Just below the merit, the floor (nearly the whole merit once every
+                    // particle is in) must see it.
+                    if rel == -1e-3 {
+                        let mut t = start.clone();
+                        assert_eq!(
+                            ocp.simulate_trial_particles_bounded(
+                                &mut t, &reference, None, nu, bound
+                            ),
+                            None,
+                            "after {ticks} ticks, α = {alpha}, ν = {nu}: the floor misses the merit"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert!(stopped > 0);
+}
+
+/// The trial `start` with its particles simulated in full.
+fn start_simulated(ocp: &Ocp, start: &Iterate, reference: &Reference) -> Iterate {
+    let mut t = start.clone();
+    ocp.simulate_trial_particles_on(&mut t, reference, None);
+    t
+}
+
+#[test]
+fn bounded_trials_step_bit_identically_to_full_ones() {
+    // Along the line through turn 1, from the risk-averse planner's iterates, three SQP
+    // iterations with and without the bound: the same steps, bit for bit, and some of the
+    // line searches' trials stopped early.
+    let settings = MpcSettings::default();
+    let reference = mpc_support::reference(&settings);
+    let mut ra = mpc_support::risk_averse(&settings, thetas(10));
+    let bounded = SqpSettings {
+        interpolate_backtracking: true,
+        ..SqpSettings::default()
+    };
+    let full = SqpSettings {
+        bounded_trials: false,
+        ..bounded
+    };
+    let backend = Default::default();
+    let mut stopped = 0;
+    let mut s = 10.0;
+    for tick in 0..120 {
+        ra.tick(&mpc_support::state_on_line(&reference, s));
+        s += 1.5;
+        if tick % 4 != 0 {
+            continue;
+        }
+        let ocp = ra.rti().ocp().clone();
+        let start = ra.rti().iterate().clone();
+        let mut a = controller::sqp::Sqp::<CondensedIpm>::new(&ocp, &backend, bounded).unwrap();
+        let mut b = controller::sqp::Sqp::<CondensedIpm>::new(&ocp, &backend, full).unwrap();
+        let (mut ocp_a, mut ocp_b) = (ocp.clone(), ocp);
+        let (mut it_a, mut it_b) = (start.clone(), start);
+        for j in 0..3 {
+            let ra_ = a.step(&mut ocp_a, &mut it_a, &reference);
+            let rb = b.step(&mut ocp_b, &mut it_b, &reference);
+            let at = format!("tick {tick}, iteration {j}");
+            assert_eq!(rb.trials_stopped, 0, "{at}");
+            stopped += ra_.trials_stopped;
+            assert_eq!(
+                (
+                    ra_.status,
+                    ra_.alpha,
+                    ra_.penalty,
+                    ra_.trials,
+                    ra_.particles_lost,
+                    ra_.eval
+                ),
+                (
+                    rb.status,
+                    rb.alpha,
+                    rb.penalty,
+                    rb.trials,
+                    rb.particles_lost,
+                    rb.eval
+                ),
+                "{at}"
+            );
+            assert_eq!(it_a, it_b, "{at}: iterates differ");
+        }
+    }
+    assert!(
+        stopped > 0,
+        "no trial was stopped early: the test shows nothing"
+    );
 }
