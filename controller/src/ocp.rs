@@ -533,13 +533,14 @@ impl Ocp {
     /// `φ = cost + ν·violation` ([`Ocp::evaluate`] after [`Ocp::settle_risk_variables`]) is at
     /// most `bound`. Returns `None`, the particles partly simulated, as soon as a lower bound
     /// on `φ` exceeds `bound`: the merit of the nominal chain, the controls and the nominal's
-    /// rows, plus each particle's cost and, for a lost particle, its dynamics defects. Every
-    /// part left out is nonnegative (a simulated particle's defects, below the Newton
-    /// tolerance; the CVaR rows and the elastic slack's cost, which need all particles; the
-    /// cost of the particles not yet simulated: squares and a final time). The trials that
-    /// fail are the expensive ones (particles that slide and are lost), and one lost particle
-    /// is usually enough to show it. With `worker`, each half of the particles stops on its
-    /// own share.
+    /// rows, plus each simulated particle's cost and, for a lost particle, its dynamics
+    /// defects, plus the elastic CVaR slack's cost for the sample CVaR of the particles
+    /// simulated so far ([`WorstExcesses`]). Every part left out is nonnegative: a simulated
+    /// particle's defects (below the Newton tolerance), the CVaR rows (which the settled risk
+    /// variables satisfy), the cost of the particles not yet simulated (squares and a final
+    /// time). The trials that fail are the expensive ones (particles that slide and are
+    /// lost), and one lost particle is usually enough to show it. With `worker`, each half of
+    /// the particles stops on its own share.
     pub fn simulate_trial_particles_bounded(
         &self,
         trial: &mut Iterate,
