@@ -535,7 +535,7 @@ impl Ocp {
     /// on `φ` exceeds `bound`: the merit of the nominal chain, the controls and the nominal's
     /// rows, plus each simulated particle's cost and, for a lost particle, its dynamics
     /// defects, plus the elastic CVaR slack's cost for the sample CVaR of the particles
-    /// simulated so far ([`WorstExcesses`]). Every part left out is nonnegative: a simulated
+    /// simulated so far (`WorstExcesses`). Every part left out is nonnegative: a simulated
     /// particle's defects (below the Newton tolerance), the CVaR rows (which the settled risk
     /// variables satisfy), the cost of the particles not yet simulated (squares and a final
     /// time). The trials that fail are the expensive ones (particles that slide and are
