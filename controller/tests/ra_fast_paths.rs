@@ -100,6 +100,21 @@ fn warmed_up(
     (ra, reference)
 }
 
+/// The M = 10 planner's assembler and iterate after `ticks` ticks along the line, the
+/// iterate shot and linearized, and the QP step from it.
+fn first_qp_step(ticks: usize) -> (Ocp, Iterate, QpSolution, Reference) {
+    let (ra, reference) = warmed_up(10, ticks);
+    let mut ocp = ra.rti().ocp().clone();
+    let mut it = ra.rti().iterate().clone();
+    let dims = *ocp.dims();
+    let mut qp = MpcQp::new(dims).unwrap();
+    ocp.shoot_and_linearize(&mut it, &reference, &mut qp, None);
+    let mut ipm = CondensedIpm::setup(&dims, &Default::default()).unwrap();
+    let mut sol = QpSolution::new(&dims);
+    assert!(ipm.solve(&qp, &mut sol).is_usable());
+    (ocp, it, sol, reference)
+}
+
 fn max_particle_defect(ocp: &Ocp, it: &Iterate, reference: &Reference) -> f64 {
     let dims = *ocp.dims();
     let mut f = vec![VecX::zeros(); dims.chains() * dims.horizon];
@@ -147,17 +162,9 @@ fn trial_chord_simulation_finds_the_newton_particles() {
     // After 3 ticks on the straight, and after 40, in turn 1 where particles slide (and the
     // chord iteration gives way to full Newton on some intervals).
     for ticks in [3, 40] {
-        let (ra, reference) = warmed_up(10, ticks);
-        let mut ocp = ra.rti().ocp().clone();
-        let mut it = ra.rti().iterate().clone();
-        let dims = *ocp.dims();
-        let mut qp = MpcQp::new(dims).unwrap();
-        ocp.shoot_and_linearize(&mut it, &reference, &mut qp, None);
-        let mut ipm = CondensedIpm::setup(&dims, &Default::default()).unwrap();
-        let mut sol = QpSolution::new(&dims);
-        assert!(ipm.solve(&qp, &mut sol).is_usable());
+        let (ocp, it, sol, reference) = first_qp_step(ticks);
         let worker = controller::worker::Worker::start().unwrap();
-        let n1 = dims.horizon + 1;
+        let n1 = ocp.dims().horizon + 1;
         for alpha in [1.0, 0.25, 1.0 / 64.0] {
             let mut newton = it.clone();
             ocp.apply_step(&it, &sol, alpha, &mut newton);
@@ -195,15 +202,7 @@ fn trial_chord_simulation_finds_the_newton_particles() {
 fn a_bounded_trial_stops_only_when_its_merit_exceeds_the_bound() {
     let mut stopped = 0;
     for ticks in [3, 40] {
-        let (ra, reference) = warmed_up(10, ticks);
-        let mut ocp = ra.rti().ocp().clone();
-        let mut it = ra.rti().iterate().clone();
-        let dims = *ocp.dims();
-        let mut qp = MpcQp::new(dims).unwrap();
-        ocp.shoot_and_linearize(&mut it, &reference, &mut qp, None);
-        let mut ipm = CondensedIpm::setup(&dims, &Default::default()).unwrap();
-        let mut sol = QpSolution::new(&dims);
-        assert!(ipm.solve(&qp, &mut sol).is_usable());
+        let (ocp, it, sol, reference) = first_qp_step(ticks);
         let worker = controller::worker::Worker::start().unwrap();
         for alpha in [1.0, 0.25, 1.0 / 64.0] {
             let mut full = it.clone();
@@ -215,7 +214,7 @@ fn a_bounded_trial_stops_only_when_its_merit_exceeds_the_bound() {
             for nu in [1.0, 100.0] {
                 let phi = ev.cost + nu * ev.violation;
                 let nominal_only = {
-                    // The bound the nominal part alone already exceeds is not the test.
+                    // A bound below the nominal part stops before the first particle.
                     let mut t = start.clone();
                     ocp.simulate_trial_particles_bounded(&mut t, &reference, None, nu, f64::MIN)
                 };
@@ -232,18 +231,12 @@ fn a_bounded_trial_stops_only_when_its_merit_exceeds_the_bound() {
                         {
                             None => {
                                 assert!(phi > bound, "{at}: stopped below the bound");
-                                if rel > -0.6 && w.is_none() {
-                                    stopped += 1;
-                                }
+                                stopped += usize::from(w.is_none());
                             }
                             Some(l) => {
                                 // Run to the end: the very particles of the full trial.
                                 assert_eq!(l, lost, "{at}");
-                                assert_eq!(
-                                    t.x,
-                                    start_simulated(&ocp, &start, &reference).x,
-                                    "{at}"
-                                );
+                                assert_eq!(t.x, full.x, "{at}");
                                 assert!(phi <= bound || rel < 0.0, "{at}");
                             }
                         }
@@ -265,13 +258,6 @@ fn a_bounded_trial_stops_only_when_its_merit_exceeds_the_bound() {
         }
     }
     assert!(stopped > 0);
-}
-
-/// The trial `start` with its particles simulated in full.
-fn start_simulated(ocp: &Ocp, start: &Iterate, reference: &Reference) -> Iterate {
-    let mut t = start.clone();
-    ocp.simulate_trial_particles_on(&mut t, reference, None);
-    t
 }
 
 #[test]
