@@ -664,7 +664,11 @@ impl Ocp {
     /// A lower bound on particle `i`'s part of a trial's merit, its chain simulated into `x`
     /// ([`Ocp::simulate_trial_particles_bounded`]): its cost, as [`Ocp::evaluate`] counts it,
     /// and, when it was `lost`, `ν` times its dynamics defects. Also returns its worst bound
-    /// excess `G^i` (see [`Ocp::settle_risk_variables`]).
+    /// excess `G^i` (see [`Ocp::settle_risk_variables`]). The reference at the nodes is the
+    /// linearization's (a trial starts where the iterate does). This repeats `evaluate`'s
+    /// terms for one chain instead of sharing its loop: `evaluate` sums all chains into the
+    /// one merit the plans depend on, bit for bit, and a bound needs neither its order nor
+    /// its rows.
     fn particle_merit_floor(
         &self,
         i: usize,
@@ -678,15 +682,14 @@ impl Ocp {
         let chain_w = 1.0 / (1 + self.dims.particles) as f64;
         let mut cost = 0.0;
         let mut excess = f64::NEG_INFINITY;
-        for (k, xk) in x.iter().enumerate() {
-            let rf = sim.reference.at(self.s_node(sim.s0, k));
+        for (k, (xk, rf)) in x.iter().zip(&self.refs).enumerate() {
             if k < n {
                 for r in 0..NX {
                     cost += chain_w * w.q[r] * (xk[r] - rf.x[r]).powi(2);
                 }
             }
             if k > 0 {
-                let (mid, half) = mid_half(&rf);
+                let (mid, half) = mid_half(rf);
                 excess = excess.max((xk[ix::E] - mid).abs() - half);
             }
         }
@@ -699,7 +702,8 @@ impl Ocp {
         let mut xp_prev = [0.0; NX];
         for k in 0..=n {
             let (u, _) = self.particle_control(i, k, &x[k], sim);
-            let xp = vehicle::path_derivative(&self.veh, &x[k], &u, &self.theta[i], sim.kappa(k));
+            let xp =
+                vehicle::path_derivative(&self.veh, &x[k], &u, &self.theta[i], self.refs[k].kappa);
             if k > 0 {
                 for r in 0..NX {
                     let f = x[k][r] - x[k - 1][r] - 0.5 * ds * (xp_prev[r] + xp[r]);
