@@ -10,6 +10,8 @@
 //! kN for the load transfer, …), and each dynamics row is divided by its state's scale, so the
 //! blocks are O(1) (see [`Scaling`]).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use model::trapezoid::{self, NodeLinearization};
 use model::vehicle::{self, ix};
 use model::{ActuatorLimits, NU, NX, TireParams, Vehicle};
@@ -215,6 +217,9 @@ struct ParticleSim<'a> {
     /// At a trial that is of use only below a merit bound, that bound
     /// ([`Ocp::simulate_trial_particles_bounded`]).
     floor: Option<MeritFloor>,
+    /// Set by the half of the particles that exceeds the bound, so that the other half
+    /// stops too (the trial waits for both).
+    exceeded: AtomicBool,
 }
 
 /// A bounded trial's merit `cost + ν·violation`: its part without the particles, the
@@ -540,7 +545,7 @@ impl Ocp {
     /// variables satisfy), the cost of the particles not yet simulated (squares and a final
     /// time). The trials that fail are the expensive ones (particles that slide and are
     /// lost), and one lost particle is usually enough to show it. With `worker`, each half of
-    /// the particles stops on its own share.
+    /// the particles bounds its own share, and the first to exceed stops the other.
     pub fn simulate_trial_particles_bounded(
         &self,
         trial: &mut Iterate,
@@ -579,6 +584,7 @@ impl Ocp {
             ds: self.settings.ds_m,
             chord: chord.then_some(self.chord_lu.as_slice()),
             floor,
+            exceeded: AtomicBool::new(false),
         };
         self.simulate_split(&sim, particles, None, worker)
     }
@@ -638,6 +644,10 @@ impl Ocp {
         let mut merit = sim.floor.map_or(0.0, |f| f.nominal);
         let mut worst = WorstExcesses::default();
         for (j, i) in range.enumerate() {
+            if sim.floor.is_some() && sim.exceeded.load(Ordering::Relaxed) {
+                out.exceeded = true;
+                return out;
+            }
             let chain = &mut chains[j * n1..(j + 1) * n1];
             let c = cache.as_mut().map(|(lin, slopes, fresh)| NodeCache {
                 lin: &mut lin[j * n1..(j + 1) * n1],
@@ -653,6 +663,7 @@ impl Ocp {
                 let m_alpha = self.dims.particles as f64 * self.settings.alpha;
                 let sigma = worst.cvar_floor(m_alpha).max(0.0);
                 if merit + self.settings.cvar_slack_weight * sigma > f.bound {
+                    sim.exceeded.store(true, Ordering::Relaxed);
                     out.exceeded = true;
                     return out;
                 }
@@ -996,6 +1007,7 @@ impl Ocp {
             ds: self.settings.ds_m,
             chord: None,
             floor: None,
+            exceeded: AtomicBool::new(false),
         };
         let cache = (&mut nodes[n1..], &mut slopes[n1..], &mut fresh[n1..]);
         let lost = self
