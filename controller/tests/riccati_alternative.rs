@@ -15,7 +15,7 @@
 //! timing (`cargo test --release -p controller --test riccati_alternative -- --ignored
 //! --nocapture`) is of a sweep that solves the problem, not of a flop-counting stand-in.
 
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DVector, Dim, Dyn, Matrix, Matrix3, Storage, StorageMut};
 
 /// States per chain (the model's `x`).
 const NX: usize = 8;
@@ -137,17 +137,24 @@ impl Problem {
         }
         out[self.n() - 1] += v[self.n() - 1];
     }
+}
 
-    /// `out = Aᵀ v`.
-    fn apply_a_tr(&self, stage: &Stage, v: &DVector<f64>, out: &mut DVector<f64>) {
+impl Stage {
+    /// `out = Aᵀ X` (`X` and `out` with `n` rows), row block by row block of `A`'s blocks.
+    fn tr_mul_to<C, S1, S2>(&self, x: &Matrix<f64, Dyn, C, S1>, out: &mut Matrix<f64, Dyn, C, S2>)
+    where
+        C: Dim,
+        S1: Storage<f64, Dyn, C>,
+        S2: StorageMut<f64, Dyn, C>,
+    {
         out.rows_mut(0, NX)
-            .gemv_tr(1.0, &stage.a_nominal_col, v, 0.0);
-        for (i, a) in stage.a_particle.iter().enumerate() {
+            .gemm_tr(1.0, &self.a_nominal_col, x, 0.0);
+        for (i, a) in self.a_particle.iter().enumerate() {
             let r = NX * (i + 1);
-            out.rows_mut(r, NX).gemv_tr(1.0, a, &v.rows(r, NX), 0.0);
+            out.rows_mut(r, NX).gemm_tr(1.0, a, &x.rows(r, NX), 0.0);
         }
-        let xi = self.n() - 1;
-        out[xi] = v[xi];
+        let xi = x.nrows() - 1;
+        out.row_mut(xi).copy_from(&x.row(xi));
     }
 }
 
@@ -194,7 +201,8 @@ impl Riccati {
 
     /// One backward sweep: the feedback of every stage. The products use `A_k`'s blocks
     /// (column block 0 dense, the particles' diagonal blocks, `ξ` the identity), so the cost
-    /// is that of the dense `P_k`: ≈ 80 n² flops a stage (4 × 16 n² in `P A` and `Aᵀ P A`, 6 n² each in `P B` and the update, 4 n² in the rest).
+    /// is that of the dense `P_k`: ≈ 80 n² flops a stage (4 × 16 n² in `P A` and `Aᵀ P A`,
+    /// 6 n² each in `P B` and the update, 4 n² in the rest).
     fn backward(&mut self, problem: &Problem) {
         let n = problem.n();
         let xi = n - 1;
@@ -212,29 +220,10 @@ impl Riccati {
                     .gemm(1.0, &self.p.columns(c, NX), a, 0.0);
             }
             self.pa.column_mut(xi).copy_from(&self.p.column(xi));
-            // Aᵀ (P A), row block by row block.
-            self.apa
-                .rows_mut(0, NX)
-                .gemm_tr(1.0, &st.a_nominal_col, &self.pa, 0.0);
-            for (i, a) in st.a_particle.iter().enumerate() {
-                let r = NX * (i + 1);
-                self.apa
-                    .rows_mut(r, NX)
-                    .gemm_tr(1.0, a, &self.pa.rows(r, NX), 0.0);
-            }
-            self.apa.row_mut(xi).copy_from(&self.pa.row(xi));
+            st.tr_mul_to(&self.pa, &mut self.apa);
             // P B, then Aᵀ P B and H = R + Bᵀ P B.
             self.pb.gemm(1.0, &self.p, &st.b, 0.0);
-            self.apb
-                .rows_mut(0, NX)
-                .gemm_tr(1.0, &st.a_nominal_col, &self.pb, 0.0);
-            for (i, a) in st.a_particle.iter().enumerate() {
-                let r = NX * (i + 1);
-                self.apb
-                    .rows_mut(r, NX)
-                    .gemm_tr(1.0, a, &self.pb.rows(r, NX), 0.0);
-            }
-            self.apb.row_mut(xi).copy_from(&self.pb.row(xi));
+            st.tr_mul_to(&self.pb, &mut self.apb);
             let mut h = st.r_hess;
             for i in 0..NU {
                 for j in 0..NU {
@@ -261,7 +250,7 @@ impl Riccati {
             self.p.copy_from(&st.q_hess);
             self.p += &self.apa;
             self.p.gemm(-1.0, &self.apb, &self.h_inv_apbt, 1.0);
-            problem.apply_a_tr(st, &self.h_vec, &mut self.tmp);
+            st.tr_mul_to(&self.h_vec, &mut self.tmp);
             self.p_lin.copy_from(&st.q);
             self.p_lin += &self.tmp;
             self.p_lin.gemv(1.0, &self.apb, &offset, 1.0);
@@ -300,7 +289,7 @@ fn reduced_gradient(
     for k in (0..n_st).rev() {
         let st = &problem.stages[k];
         grad[k] = st.r_hess * u[k] + st.r + st.b.tr_mul(&lambda).fixed_rows::<3>(0).into_owned();
-        problem.apply_a_tr(st, &lambda, &mut tmp);
+        st.tr_mul_to(&lambda, &mut tmp);
         lambda = &st.q_hess * &z[k] + &st.q + &tmp;
     }
     grad
