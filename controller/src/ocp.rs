@@ -18,6 +18,7 @@ use model::{ActuatorLimits, NU, NX, TireParams, Vehicle};
 use nalgebra::SMatrix;
 use num_dual::DualSVec64;
 
+use crate::dense::Lu;
 use crate::qp::{
     DynBlock, InitialNode, MatXU, MatXX, MpcQp, NodeRow, QpDims, QpSolution, SetupError, VecU, VecX,
 };
@@ -186,7 +187,7 @@ pub struct Ocp {
 type Dz = DualSVec64<{ NX + NU }>;
 
 /// A factored chord iteration matrix `I − Δs/2 (A − B D K)`.
-type ChordLu = nalgebra::LU<f64, nalgebra::Const<NX>, nalgebra::Const<NX>>;
+type ChordLu = Lu<NX>;
 
 /// Largest scaled residual [1] at which a particle's interval counts as solved.
 const NEWTON_TOL: f64 = 1e-9;
@@ -384,7 +385,7 @@ impl Ocp {
             adhesion: vec![[(0.0, [0.0; NX + NU]); 2]; n + 1],
             slopes: vec![[1.0; NU]; dims.chains() * (n + 1)],
             fresh: vec![false; dims.chains() * (n + 1)],
-            chord_lu: vec![MatXX::identity().lu(); dims.chains() * (n + 1)],
+            chord_lu: vec![Lu::new(&MatXX::identity()); dims.chains() * (n + 1)],
             base_x: vec![[0.0; NX]; n + 1],
             base_u: vec![[0.0; NU]; n + 1],
             theta,
@@ -914,7 +915,7 @@ impl Ocp {
             // ∂f/∂x_{k+1} with u_{k+1} = sat(ū − K (x − x̄)).
             let d = nalgebra::Matrix3::from_diagonal(&VecU::from(slope));
             let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k + 1)) * h;
-            let step = jac.lu().solve(&f)?;
+            let step = Lu::new(&jac).solve(&f)?;
             let x0 = *x;
             let mut t = 1.0;
             loop {
@@ -935,7 +936,7 @@ impl Ocp {
         let h = 0.5 * self.settings.ds_m;
         let d = nalgebra::Matrix3::from_diagonal(&VecU::from(*slope));
         let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k)) * h;
-        jac.lu()
+        Lu::new(&jac)
     }
 
     /// Solve particle `i`'s interval `k` as [`Ocp::solve_interval`] does, by the chord

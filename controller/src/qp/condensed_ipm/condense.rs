@@ -22,6 +22,7 @@ use model::{NU, NX};
 
 use super::kernels::{self, gemm_nt, gram_lower};
 use super::workspace::IpmWorkspace;
+use crate::dense::{self, mul};
 use crate::qp::{MatXU, MatXX, MpcQp, VecX};
 use crate::worker::Worker;
 
@@ -53,7 +54,7 @@ pub fn condense_in_place(
 }
 
 fn inverse(c: &MatXX) -> Result<MatXX, SingularDynamics> {
-    let inv = c.try_inverse().ok_or(SingularDynamics)?;
+    let inv = dense::inverse(c).ok_or(SingularDynamics)?;
     if inv.iter().all(|v| v.is_finite()) {
         Ok(inv)
     } else {
@@ -127,14 +128,14 @@ fn nominal_chain(
     for k in 0..l.n {
         let b = &qp.dynamics[d.interval(0, k)];
         let c_inv = inverse(&(b.c + b.dn))?;
-        let p = -(c_inv * (b.a + b.bn));
-        let bu = -(c_inv * b.b);
-        let du = -(c_inv * b.d);
+        let p = -mul(&c_inv, &(b.a + b.bn));
+        let bu = -mul(&c_inv, &b.b);
+        let du = -mul(&c_inv, &b.d);
         ws.c_inv[d.interval(0, k)] = c_inv;
         ws.p_nom[k] = p;
         ws.bu_nom[k] = bu;
         ws.du_nom[k] = du;
-        ws.c_nom[k + 1] = p * ws.c_nom[k] + c_inv * b.rhs;
+        ws.c_nom[k + 1] = mul(&p, &ws.c_nom[k]) + mul(&c_inv, &b.rhs);
         if k > 0 {
             propagate(ws.isa, &mut ws.s_nom, ld, k, &p);
             add_rows(&mut ws.s_nom[k * blk..], ld, NU * (k - 1), &bu, false);
@@ -292,14 +293,18 @@ fn particle_chain(
         let b = &qp.dynamics[d.interval(i, k)];
         let c_inv = inverse(&b.c)?;
         ws.c_inv[d.interval(i, k)] = c_inv;
-        let p = -(c_inv * b.a);
-        let q = -(c_inv * b.bn);
-        let r = -(c_inv * b.dn);
+        // `dense::mul` is nalgebra's `*` bit for bit, without its overhead on 8 × 8
+        let p = -mul(&c_inv, &b.a);
+        let q = -mul(&c_inv, &b.bn);
+        let r = -mul(&c_inv, &b.dn);
         // x̄_{k+1} folded in: the nominal enters through x̄_k and ū only
-        let q_full: MatXX = q + r * ws.p_nom[k];
-        let bu: MatXU = -(c_inv * b.b) + r * ws.bu_nom[k];
-        let du: MatXU = -(c_inv * b.d) + r * ws.du_nom[k];
-        ws.c_part[k + 1] = p * ws.c_part[k] + q * ws.c_nom[k] + r * ws.c_nom[k + 1] + c_inv * b.rhs;
+        let q_full: MatXX = q + mul(&r, &ws.p_nom[k]);
+        let bu: MatXU = -mul(&c_inv, &b.b) + mul(&r, &ws.bu_nom[k]);
+        let du: MatXU = -mul(&c_inv, &b.d) + mul(&r, &ws.du_nom[k]);
+        ws.c_part[k + 1] = mul(&p, &ws.c_part[k])
+            + mul(&q, &ws.c_nom[k])
+            + mul(&r, &ws.c_nom[k + 1])
+            + mul(&c_inv, &b.rhs);
         if k > 0 {
             propagate(ws.isa, &mut ws.s_part, ld, k, &p);
             if q_full.iter().any(|v| *v != 0.0) {
