@@ -94,25 +94,54 @@ impl<const N: usize> Lu<N> {
 
 /// `A⁻¹`, or `None` if a pivot is zero (nalgebra's `try_inverse` for `N > 4`: the same
 /// elimination with the row swaps applied to the identity, then both triangular solves).
+///
+/// The `N` right-hand sides are solved side by side, a row of all of them at a time: each
+/// column sees nalgebra's operations in nalgebra's order, but the `N` divisions of a step
+/// are independent (one vector division instead of a chain of `N` scalar ones).
 pub fn inverse<const N: usize>(a: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, N, N>> {
     let mut lu = a.data.0;
-    let mut out = [[0.0; N]; N];
-    for (c, col) in out.iter_mut().enumerate() {
-        col[c] = 1.0;
+    // the permuted identity, row-major: `x[r][c]` is row `r` of right-hand side `c`
+    let mut x = [[0.0; N]; N];
+    for (r, row) in x.iter_mut().enumerate() {
+        row[r] = 1.0;
     }
     for i in 0..N {
         let r = pivot_row(&lu, i)?;
-        if r != i {
-            for col in out.iter_mut() {
-                col.swap(i, r);
-            }
-        }
+        x.swap(i, r);
         eliminate(&mut lu, i, r);
     }
-    let f = Lu { lu, piv: [0; N] };
-    for col in out.iter_mut() {
-        if !f.solve_permuted(col) {
+    // L y = P b (unit diagonal), then U x = y
+    for i in 0..N {
+        let (done, rest) = x.split_at_mut(i + 1);
+        let xi = &done[i];
+        for (j, xr) in rest.iter_mut().enumerate() {
+            let l = lu[i][i + 1 + j];
+            for (v, &c) in xr.iter_mut().zip(xi) {
+                *v -= c * l;
+            }
+        }
+    }
+    for i in (0..N).rev() {
+        let d = lu[i][i];
+        if d == 0.0 {
             return None;
+        }
+        let (rest, from_i) = x.split_at_mut(i);
+        let xi = &mut from_i[0];
+        for v in xi.iter_mut() {
+            *v /= d;
+        }
+        for (r, xr) in rest.iter_mut().enumerate() {
+            let u = lu[i][r];
+            for (v, &c) in xr.iter_mut().zip(xi.iter()) {
+                *v -= c * u;
+            }
+        }
+    }
+    let mut out = [[0.0; N]; N];
+    for (r, row) in x.iter().enumerate() {
+        for (c, &v) in row.iter().enumerate() {
+            out[c][r] = v;
         }
     }
     Some(SMatrix::from_data(ArrayStorage(out)))
