@@ -97,7 +97,7 @@ impl<const N: usize> Lu<N> {
 ///
 /// The `N` right-hand sides are solved side by side, a row of all of them at a time: each
 /// column sees nalgebra's operations in nalgebra's order, but the `N` divisions of a step
-/// are independent (one vector division instead of a chain of `N` scalar ones).
+/// are independent, where column by column they form chains of dependent divisions.
 pub fn inverse<const N: usize>(a: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, N, N>> {
     let mut lu = a.data.0;
     // the permuted identity, row-major: `x[r][c]` is row `r` of right-hand side `c`
