@@ -247,14 +247,15 @@ fn nominal_hessian_backward(ws: &IpmWorkspace, qp: &MpcQp, h: &mut [f64]) {
         let w = &qp.hx[d.node(0, j)];
         let du = &ws.du_nom[j - 1];
         let mut m = MatXU::from_fn(|s, a| w[s] * du[(s, a)]);
-        let mut hjj = du.transpose() * m;
+        let mut hjj = mul(&du.transpose(), &m);
         if j < n {
             let p = &ws.p_nom[j];
-            let g: MatXU = p * du + ws.bu_nom[j];
-            let lg: MatXU = l_next * g;
-            m += p.transpose() * lg;
-            hjj += g.transpose() * lg;
-            l_next = MatXX::from_diagonal(w) + p.transpose() * l_next * p;
+            let pt = p.transpose();
+            let g: MatXU = mul(p, du) + ws.bu_nom[j];
+            let lg: MatXU = mul(&l_next, &g);
+            m += mul(&pt, &lg);
+            hjj += mul(&g.transpose(), &lg);
+            l_next = MatXX::from_diagonal(w) + mul(&mul(&pt, &l_next), p);
         } else {
             l_next = MatXX::from_diagonal(w);
         }
