@@ -8,22 +8,19 @@ use std::time::Instant;
 
 use controller::dense::{self, Lu};
 use nalgebra::{SMatrix, SVector};
+use rand::{RngExt, SeedableRng, rngs::StdRng};
 
 type M8 = SMatrix<f64, 8, 8>;
 type V8 = SVector<f64, 8>;
 
 fn main() {
-    let mut s = 0x1234_5678_9abc_def1u64;
-    let mut rnd = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut rng = StdRng::seed_from_u64(1);
     let mats: Vec<M8> = (0..1024)
-        .map(|_| M8::identity() + M8::from_fn(|_, _| 0.3 * rnd()))
+        .map(|_| M8::identity() + M8::from_fn(|_, _| rng.random_range(-0.15..0.15)))
         .collect();
-    let rhs: Vec<V8> = (0..1024).map(|_| V8::from_fn(|_, _| rnd())).collect();
+    let rhs: Vec<V8> = (0..1024)
+        .map(|_| V8::from_fn(|_, _| rng.random_range(-0.5..0.5)))
+        .collect();
     let reps = 2000;
     for round in 0..3 {
         let t = Instant::now();

@@ -97,7 +97,9 @@ impl<const N: usize> Lu<N> {
 ///
 /// The `N` right-hand sides are solved side by side, a row of all of them at a time: each
 /// column sees nalgebra's operations in nalgebra's order, but the `N` divisions of a step
-/// are independent, where column by column they form chains of dependent divisions.
+/// are independent, where column by column they form chains of dependent divisions. (One
+/// right-hand side, [`Lu::solve`], is twice as fast with its own loops: this code with a
+/// width of one took 72 ns against 34 in `examples/lu_timing.rs`.)
 pub fn inverse<const N: usize>(a: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, N, N>> {
     let mut lu = a.data.0;
     // the permuted identity, row-major: `x[r][c]` is row `r` of right-hand side `c`
@@ -110,6 +112,25 @@ pub fn inverse<const N: usize>(a: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, N,
         x.swap(i, r);
         eliminate(&mut lu, i, r);
     }
+    if !solve_side_by_side(&lu, &mut x) {
+        return None;
+    }
+    let mut out = [[0.0; N]; N];
+    for (r, row) in x.iter().enumerate() {
+        for (c, &v) in row.iter().enumerate() {
+            out[c][r] = v;
+        }
+    }
+    Some(SMatrix::from_data(ArrayStorage(out)))
+}
+
+/// `L U X = B` in place for the `C` right-hand sides of `x` (`x[r][c]`: row `r` of
+/// right-hand side `c`, already permuted), a row of all of them at a time; `false` if `U` is
+/// singular. Each column sees [`Lu::solve`]'s operations in its order.
+fn solve_side_by_side<const N: usize, const C: usize>(
+    lu: &[[f64; N]; N],
+    x: &mut [[f64; C]; N],
+) -> bool {
     // L y = P b (unit diagonal), then U x = y
     for i in 0..N {
         let (done, rest) = x.split_at_mut(i + 1);
@@ -124,7 +145,7 @@ pub fn inverse<const N: usize>(a: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, N,
     for i in (0..N).rev() {
         let d = lu[i][i];
         if d == 0.0 {
-            return None;
+            return false;
         }
         let (rest, from_i) = x.split_at_mut(i);
         let xi = &mut from_i[0];
@@ -138,13 +159,7 @@ pub fn inverse<const N: usize>(a: &SMatrix<f64, N, N>) -> Option<SMatrix<f64, N,
             }
         }
     }
-    let mut out = [[0.0; N]; N];
-    for (r, row) in x.iter().enumerate() {
-        for (c, &v) in row.iter().enumerate() {
-            out[c][r] = v;
-        }
-    }
-    Some(SMatrix::from_data(ArrayStorage(out)))
+    true
 }
 
 /// The first row `r ≥ i` of column `i` with the largest magnitude, or `None` if the entry
