@@ -644,6 +644,7 @@ impl Ocp {
         let mut out = Simulated::default();
         let mut merit = sim.floor.map_or(0.0, |f| f.nominal);
         let mut worst = WorstExcesses::default();
+        let m_alpha = self.dims.particles as f64 * self.settings.alpha;
         for (j, i) in range.enumerate() {
             if sim.floor.is_some() && sim.exceeded.load(Ordering::Relaxed) {
                 out.exceeded = true;
@@ -661,7 +662,6 @@ impl Ocp {
                 let (part, excess) = self.particle_merit_floor(i, sim, chain, lost, f.nu);
                 merit += part;
                 worst.insert(excess);
-                let m_alpha = self.dims.particles as f64 * self.settings.alpha;
                 let sigma = worst.cvar_floor(m_alpha).max(0.0);
                 if merit + self.settings.cvar_slack_weight * sigma > f.bound {
                     sim.exceeded.store(true, Ordering::Relaxed);
@@ -709,7 +709,6 @@ impl Ocp {
         if !lost {
             return (cost, excess);
         }
-        let ds = self.settings.ds_m;
         let mut defects = 0.0;
         let mut xp_prev = [0.0; NX];
         for k in 0..=n {
@@ -717,14 +716,27 @@ impl Ocp {
             let xp =
                 vehicle::path_derivative(&self.veh, &x[k], &u, &self.theta[i], self.refs[k].kappa);
             if k > 0 {
-                for r in 0..NX {
-                    let f = x[k][r] - x[k - 1][r] - 0.5 * ds * (xp_prev[r] + xp[r]);
-                    defects += (f / self.scale.x[r]).abs();
-                }
+                let d = self.scaled_defects(&x[k - 1], &x[k], &xp_prev, &xp);
+                defects += d.iter().map(|v| v.abs()).sum::<f64>();
             }
             xp_prev = xp;
         }
         (cost + nu * defects, excess)
+    }
+
+    /// The trapezoidal defects `(x_k − x_{k−1} − Δs/2 (x'_{k−1} + x'_k)) / scale` of one
+    /// interval [1], as the merit counts them.
+    fn scaled_defects(
+        &self,
+        x_prev: &[f64; NX],
+        x: &[f64; NX],
+        xp_prev: &[f64; NX],
+        xp: &[f64; NX],
+    ) -> [f64; NX] {
+        let ds = self.settings.ds_m;
+        std::array::from_fn(|r| {
+            (x[r] - x_prev[r] - 0.5 * ds * (xp_prev[r] + xp[r])) / self.scale.x[r]
+        })
     }
 
     /// One particle's re-simulation ([`Ocp::simulate_particles`]) into its chain `x`.
@@ -1404,9 +1416,8 @@ impl Ocp {
                 let xp = vehicle::path_derivative(&self.veh, x, &u, &self.theta[i], rf.kappa);
                 if k > 0 {
                     let xk = &it.x[self.dims.node(i, k - 1)];
-                    for r in 0..NX {
-                        let f = x[r] - xk[r] - 0.5 * ds * (xp_prev[r] + xp[r]);
-                        add_violation((f / self.scale.x[r]).abs(), true, &mut ev);
+                    for d in self.scaled_defects(xk, x, &xp_prev, &xp) {
+                        add_violation(d.abs(), true, &mut ev);
                     }
                 }
                 xp_prev = xp;
