@@ -17,6 +17,7 @@ use controller::rti::Rti;
 use controller::sqp::SqpSettings;
 use model::vehicle::ix;
 use qp_support::{Shape, active_count, max_diff, random_qp, rng};
+use std::time::{Duration, Instant};
 
 fn dims(horizon: usize, particles: usize, node_rows: usize) -> QpDims {
     QpDims {
@@ -382,6 +383,88 @@ fn iteration_limit_is_reported() {
     let mut sol = QpSolution::new(&d);
     assert_eq!(b.solve(&qp, &mut sol), QpStatus::MaxIterations);
     assert_eq!(sol.iterations, 2);
+}
+
+/// A deadline (the real-time loop's tick budget): one already past stops the solve before
+/// any iteration with `MaxTime`; a far one, or none again, gives the same bits as a backend
+/// that never had one; and a timed-out solve leaves the warm start of the last good one.
+#[test]
+fn a_deadline_stops_the_solve_and_leaves_the_warm_start() {
+    for (m, count) in [(0, 4), (3, 2)] {
+        let qps = real_qps(m, count);
+        let d = qps[0].dims;
+        let mut plain = ipm(&d);
+        let mut timed = ipm(&d);
+        for (j, qp) in qps.iter().enumerate() {
+            let mut a = QpSolution::new(&d);
+            assert_eq!(plain.solve(qp, &mut a), QpStatus::Solved);
+            // stopped before condensing, or (had condensing started in time) before the
+            // first iteration: either way no iteration
+            for deadline in [Instant::now(), Instant::now() + Duration::from_micros(1)] {
+                timed.set_deadline(Some(deadline));
+                let mut c = QpSolution::new(&d);
+                assert_eq!(timed.solve(qp, &mut c), QpStatus::MaxTime, "M={m} QP {j}");
+                assert_eq!(c.iterations, 0);
+            }
+            let mut b = QpSolution::new(&d);
+            timed.set_deadline(if j % 2 == 0 {
+                Some(Instant::now() + Duration::from_secs(3600))
+            } else {
+                None
+            });
+            assert_eq!(timed.solve(qp, &mut b), QpStatus::Solved, "M={m} QP {j}");
+            assert_eq!(a.iterations, b.iterations, "M={m} QP {j}");
+            assert_eq!(
+                max_diff(&a, &b),
+                0.0,
+                "M={m} QP {j}: the deadline changed the solve"
+            );
+        }
+    }
+    // Deadlines spread over a cold solve: each one stops it between two iterations, with
+    // the best iterate so far, or lets it finish.
+    let qp = &real_qps(3, 1)[0];
+    let d = qp.dims;
+    let cold = CondensedIpmSettings {
+        warm_start: false,
+        ..CondensedIpmSettings::default()
+    };
+    let mut b = CondensedIpm::setup(&d, &cold).unwrap();
+    let mut sol = QpSolution::new(&d);
+    let t = Instant::now();
+    assert_eq!(b.solve(qp, &mut sol), QpStatus::Solved);
+    let (full, n) = (t.elapsed(), sol.iterations);
+    let mut stopped_between = 0;
+    for f in 1..=40 {
+        b.set_deadline(Some(Instant::now() + full * f / 40));
+        let status = b.solve(qp, &mut sol);
+        let k = sol.iterations;
+        match status {
+            QpStatus::Solved => assert_eq!(k, n),
+            QpStatus::MaxTime | QpStatus::AlmostSolved => {
+                assert!(k < n, "{status:?} after {k} of {n}");
+                stopped_between += usize::from(k > 0);
+            }
+            other => panic!("deadline {f}/40: {other:?}"),
+        }
+    }
+    assert!(
+        stopped_between > 0,
+        "no deadline fell between two iterations"
+    );
+
+    // clarabel the same
+    let d = dims(6, 2, 1);
+    let (qp, _) = random_qp(&mut rng(31), d, &Shape::default());
+    let mut c = clarabel(&d);
+    let mut plain = QpSolution::new(&d);
+    assert_eq!(c.solve(&qp, &mut plain), QpStatus::Solved);
+    c.set_deadline(Some(Instant::now()));
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(c.solve(&qp, &mut sol), QpStatus::MaxTime);
+    c.set_deadline(Some(Instant::now() + Duration::from_secs(3600)));
+    assert_eq!(c.solve(&qp, &mut sol), QpStatus::Solved);
+    assert_eq!(max_diff(&plain, &sol), 0.0);
 }
 
 #[test]

@@ -37,6 +37,10 @@
 //! near-LP test data, a fresh solver equilibrated on the real values took the same number of
 //! iterations: `examples/qp_clarabel_timing.rs`.)
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -534,7 +538,14 @@ pub struct ClarabelBackend {
     a_val: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
+    /// The deadline for clarabel's termination callback, in ns after `epoch`
+    /// ([`NO_DEADLINE`]: none).
+    deadline_ns: Arc<AtomicU64>,
+    epoch: Instant,
 }
+
+/// [`ClarabelBackend::deadline_ns`] when there is no deadline.
+const NO_DEADLINE: u64 = u64::MAX;
 
 impl ClarabelBackend {
     /// Variables and rows of the full-space QP, and nonzeros of `P` (upper) and `A`.
@@ -681,11 +692,11 @@ fn map_status(s: SolverStatus) -> QpStatus {
             QpStatus::DualInfeasible
         }
         SolverStatus::MaxIterations => QpStatus::MaxIterations,
-        SolverStatus::MaxTime => QpStatus::MaxTime,
+        // the only callback is the deadline's
+        SolverStatus::MaxTime | SolverStatus::CallbackTerminated => QpStatus::MaxTime,
         SolverStatus::NumericalError
         | SolverStatus::InsufficientProgress
-        | SolverStatus::Unsolved
-        | SolverStatus::CallbackTerminated => QpStatus::NumericalError,
+        | SolverStatus::Unsolved => QpStatus::NumericalError,
     }
 }
 
@@ -718,17 +729,24 @@ impl QpBackend for ClarabelBackend {
             SupportedConeT::ZeroConeT(layout.n_eq),
             SupportedConeT::NonnegativeConeT(layout.m_row - layout.n_eq),
         ];
-        let solver =
-            DefaultSolver::new(&p, &q, &a, &b, &cones, settings.to_clarabel()?).map_err(|_| {
-                SetupError::Dimension {
-                    what: "clarabel rejected the QP dimensions",
-                }
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings.to_clarabel()?)
+            .map_err(|_| SetupError::Dimension {
+                what: "clarabel rejected the QP dimensions",
             })?;
         if !solver.is_data_update_allowed() {
             return Err(SetupError::Unsupported {
                 what: "clarabel refuses in-place updates",
             });
         }
+        // The deadline, checked by clarabel before each iteration's termination tests
+        // (clarabel's own `time_limit` counts from the start of each solve instead).
+        let deadline_ns = Arc::new(AtomicU64::new(NO_DEADLINE));
+        let epoch = Instant::now();
+        let shared = Arc::clone(&deadline_ns);
+        solver.set_termination_callback(move |_info| {
+            let d = shared.load(Ordering::Relaxed);
+            d != NO_DEADLINE && epoch.elapsed().as_nanos() >= u128::from(d)
+        });
         Ok(Self {
             layout,
             solver,
@@ -738,6 +756,8 @@ impl QpBackend for ClarabelBackend {
             a_map,
             q,
             b,
+            deadline_ns,
+            epoch,
         })
     }
 
@@ -756,6 +776,17 @@ impl QpBackend for ClarabelBackend {
         self.solver.solve();
         self.extract(qp, sol);
         map_status(self.solver.solution.status)
+    }
+
+    fn set_deadline(&mut self, deadline: Option<Instant>) {
+        let ns = deadline.map_or(NO_DEADLINE, |d| {
+            // a deadline before setup is already past
+            let after = d.saturating_duration_since(self.epoch).as_nanos();
+            u64::try_from(after)
+                .unwrap_or(NO_DEADLINE - 1)
+                .min(NO_DEADLINE - 1)
+        });
+        self.deadline_ns.store(ns, Ordering::Relaxed);
     }
 
     fn name(&self) -> &'static str {

@@ -41,6 +41,8 @@ pub mod clarabel;
 pub mod condensed_ipm;
 pub mod kkt;
 
+use std::time::Instant;
+
 use crate::worker::Worker;
 use model::{NU, NX};
 use nalgebra::{SMatrix, SVector};
@@ -474,6 +476,11 @@ pub trait QpBackend {
         let _ = worker;
         self.solve(qp, sol)
     }
+
+    /// Stop the following solves at `deadline` (`None`: no limit): a solve still running then
+    /// returns [`QpStatus::MaxTime`] (the condensed IPM [`QpStatus::AlmostSolved`] when its
+    /// iterate already meets its reduced tolerances). The real-time loop's tick budget.
+    fn set_deadline(&mut self, deadline: Option<Instant>);
 
     /// A short name for reports.
     fn name(&self) -> &'static str;

@@ -52,6 +52,8 @@
 //!   iterate met the reduced tolerances, that one is returned instead, as AlmostSolved (also
 //!   when the iteration limit is reached).
 
+use std::time::Instant;
+
 use super::CondensedIpmSettings;
 use super::kernels;
 use super::normal;
@@ -65,6 +67,8 @@ pub enum Outcome {
     Solved,
     AlmostSolved,
     MaxIterations,
+    /// The deadline passed before the next iteration.
+    MaxTime,
     PrimalInfeasible,
     DualInfeasible,
     NumericalError,
@@ -552,10 +556,12 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
 }
 
 /// Run the method on the condensed QP in `ws`; returns the outcome and the iterations taken.
+/// Past `deadline` no further iteration starts.
 pub fn run(
     ws: &mut IpmWorkspace,
     set: &CondensedIpmSettings,
     worker: Option<&Worker>,
+    deadline: Option<Instant>,
 ) -> (Outcome, u32) {
     ws.stats = Default::default();
     let started = (set.warm_start && warm_start(ws, set)) || cold_start(ws, set, worker);
@@ -612,6 +618,13 @@ pub fn run(
                 Outcome::AlmostSolved
             } else {
                 Outcome::MaxIterations
+            };
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            break if reduced(&m) {
+                Outcome::AlmostSolved
+            } else {
+                Outcome::MaxTime
             };
         }
         if normal::factor(ws, set.regularization, 4, worker).is_err() {
@@ -694,15 +707,18 @@ pub fn run(
     ws.aff = aff;
     ws.dir = dir;
     let outcome = match outcome {
-        Outcome::MaxIterations | Outcome::NumericalError if best => {
+        Outcome::MaxIterations | Outcome::MaxTime | Outcome::NumericalError if best => {
             std::mem::swap(&mut ws.it, &mut ws.best);
             Outcome::AlmostSolved
         }
         o => o,
     };
-    ws.prev_valid = matches!(outcome, Outcome::Solved | Outcome::AlmostSolved);
-    if ws.prev_valid {
-        ws.prev_z.copy_from_slice(&ws.it.z);
+    // Out of time is no sign of a bad start: the previous solve's duals stay the warm start.
+    if outcome != Outcome::MaxTime {
+        ws.prev_valid = matches!(outcome, Outcome::Solved | Outcome::AlmostSolved);
+        if ws.prev_valid {
+            ws.prev_z.copy_from_slice(&ws.it.z);
+        }
     }
     (outcome, iter)
 }

@@ -172,6 +172,8 @@ pub struct CondensedIpm {
     ws: IpmWorkspace,
     settings: CondensedIpmSettings,
     times: SolveTimes,
+    /// [`QpBackend::set_deadline`]'s: checked before condensing and before every iteration.
+    deadline: Option<Instant>,
 }
 
 impl CondensedIpm {
@@ -248,6 +250,7 @@ impl QpBackend for CondensedIpm {
             ws,
             settings: settings.clone(),
             times: SolveTimes::default(),
+            deadline: None,
         })
     }
 
@@ -256,7 +259,8 @@ impl QpBackend for CondensedIpm {
     /// [`QpStatus::InvalidData`] and leave `sol` untouched. A crossed bound (`lo > hi`) is
     /// [`QpStatus::PrimalInfeasible`] at once (`sol` untouched but `iterations = 0` and a NaN
     /// `objective`); otherwise `sol` holds the last iterate, with a NaN `objective` when
-    /// infeasible.
+    /// infeasible. Past [`QpBackend::set_deadline`]'s deadline it stops before the next
+    /// iteration (before condensing: with `sol` untouched and `iterations = 0`).
     fn solve(&mut self, qp: &MpcQp, sol: &mut QpSolution) -> QpStatus {
         self.solve_on(qp, sol, None)
     }
@@ -273,13 +277,17 @@ impl QpBackend for CondensedIpm {
             return QpStatus::PrimalInfeasible;
         }
         let t0 = Instant::now();
+        if self.deadline.is_some_and(|d| t0 >= d) {
+            sol.iterations = 0;
+            return QpStatus::MaxTime;
+        }
         if condense::condense_in_place(&mut self.ws, qp, worker).is_err() {
             sol.iterations = 0;
             sol.objective = f64::NAN;
             return QpStatus::NumericalError;
         }
         let t1 = Instant::now();
-        let (outcome, iterations) = ipm::run(&mut self.ws, &self.settings, worker);
+        let (outcome, iterations) = ipm::run(&mut self.ws, &self.settings, worker, self.deadline);
         let t2 = Instant::now();
         recover::recover(&mut self.ws, qp, sol);
         let ns = |a: Instant, b: Instant| (b - a).as_nanos() as u64;
@@ -293,6 +301,7 @@ impl QpBackend for CondensedIpm {
             Outcome::Solved => QpStatus::Solved,
             Outcome::AlmostSolved => QpStatus::AlmostSolved,
             Outcome::MaxIterations => QpStatus::MaxIterations,
+            Outcome::MaxTime => QpStatus::MaxTime,
             Outcome::PrimalInfeasible => QpStatus::PrimalInfeasible,
             Outcome::DualInfeasible => QpStatus::DualInfeasible,
             Outcome::NumericalError => QpStatus::NumericalError,
@@ -304,6 +313,10 @@ impl QpBackend for CondensedIpm {
             sol.objective = f64::NAN;
         }
         status
+    }
+
+    fn set_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
     }
 
     fn name(&self) -> &'static str {
