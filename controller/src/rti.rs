@@ -4,8 +4,22 @@
 //! A tick never blocks the car: when the state is invalid or the QP fails, the previous plan
 //! stays in force (shifted to the new `s0` when the state is valid) and its status says so.
 //! Every buffer is allocated in [`Rti::new`]; a tick allocates nothing in this crate.
+//!
+//! # Tick budget
+//! With [`Rti::set_tick_budget`] a tick ends at its budget, counted from its start:
+//! - the QP stops at the deadline ([`QpBackend::set_deadline`]). Stopped in the tick's first
+//!   SQP iteration, it is a failed QP ([`PlanStatus::HeldQpFailed`], `qp_status`
+//!   [`QpStatus::MaxTime`]): the previous plan stays in force. Stopped in a later one, the
+//!   plan of the iteration before stands, fresh;
+//! - a further SQP iteration starts only if the longest one of this tick still fits.
+//!
+//! Either way [`Plan::over_budget`] says so. Linearization and the line search are not cut
+//! short, so a tick can overrun its budget by the rest of one SQP iteration. A QP that ran
+//! out of time does not count as failed for the warm-start restarts: it was late, not wrong.
+//! Without a budget (the default, and what the lock-step experiments use) a tick does the
+//! same work on every machine.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use model::vehicle::ix;
 use model::{NU, NX};
@@ -25,7 +39,8 @@ pub enum PlanStatus {
     Updated = 1,
     /// A new plan, and the SQP iteration met its convergence tolerances.
     Converged = 2,
-    /// The QP failed: the previous plan, shifted to this tick's `s0`, stays in force.
+    /// The QP failed, or ran out of the tick budget in the tick's first SQP iteration: the
+    /// previous plan, shifted to this tick's `s0`, stays in force.
     HeldQpFailed = 3,
     /// The state was invalid (non-finite or absurd): the previous plan stays, not shifted.
     HeldInvalidState = 4,
@@ -71,6 +86,9 @@ pub struct Plan {
     pub tick_ns: u64,
     /// Whether the plan is to be tracked with its feedback law (`shared_types::plan_flags`).
     pub feedback: bool,
+    /// Whether this tick reached its budget: a QP stopped at the deadline, an SQP iteration
+    /// not started, or the last one ran past it (module docs).
+    pub over_budget: bool,
 }
 
 impl Plan {
@@ -91,6 +109,7 @@ impl Plan {
             times: StageTimes::default(),
             tick_ns: 0,
             feedback: false,
+            over_budget: false,
         }
     }
 
@@ -120,6 +139,8 @@ pub struct Rti<B: QpBackend> {
     failures: u32,
     /// SQP iterations per tick (1: the real-time iteration of the paper).
     iterations_per_tick: usize,
+    /// Wall time a tick may take (module docs); `None`: no limit.
+    tick_budget: Option<Duration>,
 }
 
 impl<B: QpBackend> Rti<B> {
@@ -142,6 +163,7 @@ impl<B: QpBackend> Rti<B> {
             initialized: false,
             failures: 0,
             iterations_per_tick: 1,
+            tick_budget: None,
         })
     }
 
@@ -185,6 +207,11 @@ impl<B: QpBackend> Rti<B> {
         self.iterations_per_tick = n.max(1);
     }
 
+    /// Wall time a tick may take (module docs); `None`, the default: no limit.
+    pub fn set_tick_budget(&mut self, budget: Option<Duration>) {
+        self.tick_budget = budget;
+    }
+
     /// Mark every plan as one to track with its feedback law (`shared_types::plan_flags`).
     pub fn set_plan_feedback(&mut self, on: bool) {
         self.plan.feedback = on;
@@ -219,6 +246,7 @@ impl<B: QpBackend> Rti<B> {
         if !state_is_plausible(state) {
             self.plan.status = PlanStatus::HeldInvalidState;
             self.plan.sqp_iterations = 0;
+            self.plan.over_budget = false;
             self.plan.tick_ns = start.elapsed().as_nanos() as u64;
             return &self.plan;
         }
@@ -248,26 +276,48 @@ impl<B: QpBackend> Rti<B> {
         }
         self.it.u[0] = u_init;
 
+        let deadline = self.tick_budget.map(|b| start + b);
+        self.sqp.set_qp_deadline(deadline);
         let mut report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+        let mut over_budget = report.qp_status == QpStatus::MaxTime;
         let mut iterations = 1;
+        // the first iteration's share includes the shift: an overestimate, on the safe side
+        let mut longest = start.elapsed();
         for _ in 1..self.iterations_per_tick {
             if report.status != SqpStatus::IterationLimit {
                 break;
             }
-            report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+            let t = Instant::now();
+            if deadline.is_some_and(|d| t + longest > d) {
+                over_budget = true;
+                break;
+            }
+            let next = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
             iterations += 1;
+            if next.status == SqpStatus::QpFailed && next.qp_status == QpStatus::MaxTime {
+                // out of time, not failed: the previous iteration's step stands (a failed QP
+                // leaves the nominal iterate as it was)
+                over_budget = true;
+                break;
+            }
+            report = next;
+            longest = longest.max(t.elapsed());
         }
+        self.sqp.set_qp_deadline(None);
+        // also when the last iteration ran past the deadline outside the QP
+        over_budget |= deadline.is_some_and(|d| Instant::now() >= d);
         self.initialized = true;
         self.plan.s0 = s0;
         self.plan.u.copy_from_slice(&self.it.u);
         for k in 0..=n {
             self.plan.x[k] = self.it.x[self.ocp.dims().node(0, k)];
         }
-        self.failures = if report.status == SqpStatus::QpFailed {
-            self.failures.saturating_add(1)
-        } else {
-            0
-        };
+        self.failures =
+            if report.status == SqpStatus::QpFailed && report.qp_status != QpStatus::MaxTime {
+                self.failures.saturating_add(1)
+            } else {
+                0
+            };
         self.plan.status = match report.status {
             SqpStatus::Converged => PlanStatus::Converged,
             SqpStatus::IterationLimit => PlanStatus::Updated,
@@ -281,6 +331,7 @@ impl<B: QpBackend> Rti<B> {
         self.plan.max_defect = report.eval.max_defect;
         self.plan.particles_lost = report.particles_lost;
         self.plan.times = report.times;
+        self.plan.over_budget = over_budget;
         self.plan.tick_ns = start.elapsed().as_nanos() as u64;
         &self.plan
     }

@@ -1,6 +1,7 @@
 //! The controllers of the experiments (paper §VI) and how to build them from configuration.
 
 use std::str::FromStr;
+use std::time::Duration;
 
 use crate::lqr::{self, LqrSettings};
 use crate::ocp::{Ocp, Scaling};
@@ -117,6 +118,10 @@ pub struct ControllerSpec {
     /// Whether the plans ask the actuator to track them with their feedback law
     /// (`shared_types::plan_flags::FEEDBACK`).
     pub plan_feedback: bool,
+    /// Wall time a tick may take ([`Rti::set_tick_budget`]); `None`: no limit, so that a
+    /// tick does the same work on every machine (the lock-step experiments). The
+    /// `controller` process sets one from its configuration.
+    pub tick_budget: Option<Duration>,
 }
 
 /// The risk-averse MPC's sideslip weight `Q_β` [1/rad²] (the nominal MPC keeps
@@ -196,6 +201,7 @@ impl ControllerSpec {
             backend: BackendKind::default(),
             iterations_per_tick: 1,
             plan_feedback: false,
+            tick_budget: None,
         }
     }
 
@@ -283,6 +289,7 @@ fn build_with<B: QpBackend + 'static>(
     let mut rti: Rti<B> = Rti::new(ocp, reference.clone(), backend, spec.sqp)?;
     rti.set_iterations_per_tick(spec.iterations_per_tick);
     rti.set_plan_feedback(spec.plan_feedback);
+    rti.set_tick_budget(spec.tick_budget);
     if thetas.len() == 1 {
         return Ok(Box::new(rti));
     }

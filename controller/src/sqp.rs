@@ -237,6 +237,11 @@ impl<B: QpBackend> Sqp<B> {
         self.settings.shoot_particles = on;
     }
 
+    /// The QP backend's deadline for the following solves ([`QpBackend::set_deadline`]).
+    pub fn set_qp_deadline(&mut self, deadline: Option<Instant>) {
+        self.backend.set_deadline(deadline);
+    }
+
     /// Reset the merit penalty (e.g. before an unrelated problem).
     pub fn reset_penalty(&mut self) {
         self.penalty = self.settings.penalty_min;

@@ -126,3 +126,65 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
         );
     }
 }
+
+/// The tick budget's paths (a QP stopped at the deadline, an SQP iteration not started)
+/// allocate nothing either: the shipped risk-averse controller (M = 10, three SQP iterations
+/// a tick) with budgets of a half and a tenth of its tick, measured here (the build
+/// profile's speed and the machine's load vary).
+#[test]
+fn ticks_cut_by_the_budget_allocate_nothing() {
+    use controller::reference::ReferenceFile;
+    use controller::spec::{self, ControllerKind, ControllerSpec};
+    use model::{TireSets, VehicleConfig};
+
+    let spec = ControllerSpec::new(ControllerKind::RiskAverse);
+    let reference = ReferenceFile::builtin()
+        .reference("builtin", spec.mpc.planning_margin_m)
+        .unwrap();
+    let build = |spec: &ControllerSpec| {
+        spec::build(
+            spec,
+            &VehicleConfig::builtin(),
+            &TireSets::builtin(),
+            &reference,
+        )
+        .unwrap()
+    };
+    let state_at = |s: f64| mpc_support::state_on_line(&reference, s);
+    let mut free = build(&spec);
+    free.prime(&state_at(10.0), 50);
+    let mut tick_ns = 0;
+    for j in 0..5 {
+        tick_ns += free.tick(&state_at(10.0 + 1.5 * j as f64)).tick_ns;
+    }
+    // half a tick: the later SQP iterations are not started; a tenth: the QP is stopped
+    for share in [2, 10] {
+        let budgeted = ControllerSpec {
+            tick_budget: Some(std::time::Duration::from_nanos(tick_ns / 5 / share)),
+            ..spec.clone()
+        };
+        let mut planner = build(&budgeted);
+        let mut s = 10.0;
+        planner.prime(&state_at(s), 50);
+        for _ in 0..5 {
+            planner.tick(&state_at(s));
+            s += 1.5;
+        }
+        let ((over, fresh), allocations) = alloc_counter::count(|| {
+            let (mut over, mut fresh) = (0, 0);
+            for _ in 0..40 {
+                let plan = planner.tick(&state_at(s));
+                over += usize::from(plan.over_budget);
+                fresh += usize::from(plan.status.is_fresh());
+                s += 1.5;
+            }
+            (over, fresh)
+        });
+        println!("1/{share} of a tick, 40 ticks: {over} over budget, {fresh} fresh");
+        assert!(
+            over > 0,
+            "no tick reached the budget: the test tests nothing"
+        );
+        assert_eq!(allocations, 0, "{allocations} allocations in 40 ticks");
+    }
+}

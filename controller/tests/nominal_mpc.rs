@@ -4,13 +4,14 @@
 
 use controller::ocp::{Iterate, Ocp};
 use controller::qp::clarabel::{ClarabelBackend, ClarabelSettings};
-use controller::qp::{MpcQp, kkt};
+use controller::qp::{MpcQp, QpStatus, kkt};
 use controller::reference::Reference;
 use controller::rti::{PlanStatus, Rti};
 use controller::settings::MpcSettings;
 use controller::sqp::{Sqp, SqpSettings, SqpStatus};
 use model::VehicleConfig;
 use model::vehicle::ix;
+use std::time::{Duration, Instant};
 
 mod mpc_support;
 
@@ -216,6 +217,85 @@ fn invalid_and_infeasible_states_keep_the_last_plan() {
     let mut back = good;
     back[ix::T] = 66.0;
     assert!(rti.tick(&back).status.is_fresh());
+}
+
+/// The tick budget (`rti` module docs): a budget never reached changes nothing; a budget of
+/// zero stops the first QP, so the previous plan stays in force, shifted, and says so; a
+/// budget that fits a few of many SQP iterations ends the tick early with the fresh plan of
+/// the last iteration that fitted.
+#[test]
+fn the_tick_budget_keeps_the_last_good_plan_and_says_so() {
+    let (_, reference, _) = setup();
+    let state = state_on_line(&reference, 90.0);
+    let mut next = state;
+    next[ix::T] = 92.0;
+    next[ix::E] += 0.3;
+    let (mut free, mut timed) = (rti(), rti());
+    timed.set_tick_budget(Some(Duration::from_secs(3600)));
+    free.prime(&state, 30);
+    timed.prime(&state, 30);
+    let a = free.tick(&next).clone();
+    let b = timed.tick(&next).clone();
+    assert!(b.status.is_fresh() && !b.over_budget, "{:?}", b.status);
+    assert_eq!((a.u, a.x), (b.u.clone(), b.x.clone()));
+
+    timed.set_tick_budget(Some(Duration::ZERO));
+    let mut later = next;
+    later[ix::T] = 94.0;
+    let held = timed.tick(&later).clone();
+    assert_eq!(held.status, PlanStatus::HeldQpFailed);
+    assert_eq!(held.qp_status, QpStatus::MaxTime);
+    assert!(held.over_budget);
+    assert!((held.s0 - 94.0).abs() < 1e-12, "the held plan is shifted");
+    // the held plan's nodes are the previous plan's, interpolated at their new places
+    for (k, h) in held.u.iter().enumerate() {
+        let p = b.control_at(held.s0 + k as f64 * held.ds);
+        for r in 0..3 {
+            assert!(
+                (h[r] - p[r]).abs() <= 1e-9 * (1.0 + p[r].abs()),
+                "{k}: {h:?} {p:?}"
+            );
+        }
+    }
+    timed.set_tick_budget(None);
+    let mut after = later;
+    after[ix::T] = 96.0;
+    assert!(timed.tick(&after).status.is_fresh());
+
+    // Many iterations asked for from a perturbed state, time for about five of them (27 converge).
+    let mut moved = state;
+    moved[ix::E] += 0.8;
+    let mut one = rti();
+    one.prime(&state, 60);
+    let mut longest = Duration::ZERO;
+    for _ in 0..3 {
+        let t = Instant::now();
+        one.tick(&moved);
+        longest = longest.max(t.elapsed());
+    }
+    let mut r = rti();
+    r.prime(&state, 60);
+    r.set_iterations_per_tick(400);
+    r.set_tick_budget(Some(5 * longest));
+    let plan = r.tick(&moved);
+    println!(
+        "{} SQP iterations in a budget of {:?} ({:?} for one)",
+        plan.sqp_iterations,
+        5 * longest,
+        longest
+    );
+    assert!(
+        plan.status.is_fresh(),
+        "{:?} {:?}",
+        plan.status,
+        plan.qp_status
+    );
+    assert!(plan.over_budget);
+    assert!(
+        (2..400).contains(&plan.sqp_iterations),
+        "{} iterations",
+        plan.sqp_iterations
+    );
 }
 
 #[test]
