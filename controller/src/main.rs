@@ -35,6 +35,8 @@ static GLOBAL: alloc_counter::CountingOver<pool_alloc::Pool> =
 
 const NAME: &str = "controller";
 const BUILTIN: &str = include_str!("../../config/stack/controller.toml");
+/// The default tick budget as a share of the tick period.
+const TICK_BUDGET_OF_PERIOD: f64 = 0.8;
 /// Plans published before the loop counts as warmed up (allocation baseline).
 const WARM_UP: u64 = 20;
 
@@ -50,6 +52,9 @@ struct Args {
     /// Overrides `[controller] rate_hz` (Hz).
     #[arg(long)]
     rate_hz: Option<f64>,
+    /// Overrides `[controller] tick_budget_ms` (ms).
+    #[arg(long)]
+    tick_budget_ms: Option<f64>,
     /// Overrides `[controller] backend`: condensed-ipm or clarabel.
     #[arg(long)]
     backend: Option<String>,
@@ -83,6 +88,8 @@ struct ControllerTable {
     kind: String,
     #[serde(default)]
     rate_hz: Option<f64>,
+    #[serde(default)]
+    tick_budget_ms: Option<f64>,
     #[serde(default = "default_backend")]
     backend: String,
     #[serde(default = "default_prime")]
@@ -111,6 +118,7 @@ impl Default for ControllerTable {
         Self {
             kind: default_kind(),
             rate_hz: None,
+            tick_budget_ms: None,
             backend: default_backend(),
             prime_iterations: default_prime(),
             wake_timeout_ms: default_wake_timeout_ms(),
@@ -163,6 +171,16 @@ fn run(args: Args) -> Result<(), String> {
             "{file_name}: `controller.rate_hz` must be in (0, 1000] Hz, got {rate}"
         ));
     }
+    // A tick must leave the rest of its period for publishing and the scheduler's jitter.
+    let budget_ms = args
+        .tick_budget_ms
+        .or(table.tick_budget_ms)
+        .unwrap_or(TICK_BUDGET_OF_PERIOD * 1e3 / rate);
+    if !(budget_ms.is_finite() && budget_ms > 0.0 && budget_ms <= 10_000.0) {
+        return Err(format!(
+            "{file_name}: `controller.tick_budget_ms` must be in (0, 10000] ms, got {budget_ms}"
+        ));
+    }
     if !(1..=1000).contains(&table.wake_timeout_ms) {
         return Err(format!(
             "{file_name}: `controller.wake_timeout_ms` must be in 1..=1000, got {}",
@@ -176,6 +194,7 @@ fn run(args: Args) -> Result<(), String> {
     let tires = TireSets::builtin();
     let mut spec = ControllerSpec::new(kind);
     spec.backend = backend;
+    spec.tick_budget = Some(core::time::Duration::from_secs_f64(budget_ms * 1e-3));
     let reference_file = match &args.reference {
         Some(p) => ReferenceFile::load(p).map_err(|e| e.to_string())?,
         None => ReferenceFile::builtin(),
@@ -239,7 +258,7 @@ fn run(args: Args) -> Result<(), String> {
         process = process.with_faults(injector);
     }
     eprintln!(
-        "{NAME}: {kind} at {rate} Hz ({}), waiting for states on {}",
+        "{NAME}: {kind} at {rate} Hz ({}, tick budget {budget_ms} ms), waiting for states on {}",
         backend_name(backend),
         common.services.state
     );
@@ -267,6 +286,7 @@ fn run(args: Args) -> Result<(), String> {
     let extra = serde_json::json!({
         "controller": kind.name(),
         "rate_hz": rate,
+        "tick_budget_ms": budget_ms,
         "stats": process.stats(),
         "faults": faults,
         "steady_state": end.steady_json(),

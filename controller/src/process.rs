@@ -81,6 +81,8 @@ pub struct ControllerLoopStats {
     pub ticks: u64,
     /// Ticks whose plan was fresh (computed from this tick's state).
     pub fresh: u64,
+    /// Ticks that reached the planner's tick budget (`Plan::over_budget`).
+    pub over_budget: u64,
     /// Plans published.
     pub published: u64,
     /// "Notifier dead" events: the estimator's node died and was cleaned up.
@@ -396,6 +398,7 @@ impl ControllerProcess {
         self.hist.record(self.ids[1], plan.times.solve_ns);
         self.hist.record(self.ids[2], plan.times.line_search_ns);
         let fresh = wire::wire_status(plan).is_some_and(|s| s.is_fresh());
+        self.stats.over_budget += u64::from(plan.over_budget);
         self.max_step_ns = self.max_step_ns.max(now_ns().saturating_sub(now));
         self.last_fresh = fresh;
         if fresh {

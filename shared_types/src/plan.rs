@@ -79,7 +79,8 @@ wire_enum! {
         /// (one SQP iteration per tick) this is the normal status. Fresh.
         IterationLimit = 1,
         /// The QP backend failed numerically (factorisation, step length, its own iteration
-        /// limit). The previous trajectory, shifted to the current `s0_m`.
+        /// limit) or ran out of the controller's tick budget. The previous trajectory, shifted
+        /// to the current `s0_m`.
         QpFailed = 2,
         /// The input state was rejected or failed validation. The previous trajectory, kept
         /// unchanged (not shifted: there is no trustworthy `s` to shift to).

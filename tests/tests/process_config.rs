@@ -91,6 +91,21 @@ fn bad_configuration_is_a_clear_error() {
     assert_eq!(code, Some(1), "{err}");
     assert!(err.contains("unknown controller `fastest`"), "{err}");
 
+    // The tick budget: from the file and from the command line.
+    let budget = config_file("budget.toml", "[controller]\ntick_budget_ms = -5.0\n");
+    let (code, err) = run("controller", &["--config", budget.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("budget.toml") && err.contains("controller.tick_budget_ms"),
+        "{err}"
+    );
+    let (code, err) = run("controller", &["--tick-budget-ms", "NaN", "--check-config"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("controller.tick_budget_ms") && err.contains("got NaN"),
+        "{err}"
+    );
+
     let (code, err) = run("plant_sim", &["--start=1,2,3"]);
     assert_eq!(code, Some(1), "{err}");
     assert!(err.contains("expected 8 comma-separated numbers"), "{err}");
