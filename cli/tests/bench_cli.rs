@@ -57,6 +57,13 @@ fn bad_bench_arguments_are_clear_errors() {
         "2",
     ]);
     assert!(!ok && err.contains("with --threads 2"), "{err}");
+    for ms in ["0", "-1", "NaN"] {
+        let (ok, err) = ramp_bench(&[&format!("--tick-budget-ms={ms}")]);
+        assert!(
+            !ok && err.contains("--tick-budget-ms must be in (0, 10000] ms"),
+            "{ms}: {err}"
+        );
+    }
 }
 
 /// Both backends side by side plan on the same states: the same driver, so the same number

@@ -188,6 +188,8 @@ pub struct TickStats {
     /// Ticks skipped because the previous tick's plan was still being computed (its
     /// compute delay longer than the period).
     pub skipped_busy: u64,
+    /// Ticks that reached the controller's tick budget (`Plan::over_budget`; 0 without one).
+    pub over_budget: u64,
     pub p50_ms: f64,
     pub p99_ms: f64,
     pub max_ms: f64,
@@ -380,6 +382,7 @@ pub fn run_with_faults(
     );
     let mut sqp_iterations = 0u64;
     let mut fresh = 0;
+    let mut over_budget = 0;
     let (mut qp_infeasible, mut qp_limit, mut qp_other) = (0, 0, 0);
     let capacity = if spec.trace_every_ms > 0 {
         (spec.max_time_s * 1000.0 / spec.trace_every_ms as f64) as usize + 1
@@ -472,6 +475,7 @@ pub fn run_with_faults(
             ls_ns.push(plan.times.line_search_ns);
             qp_iters.push(plan.qp_iterations);
             sqp_iterations += u64::from(plan.sqp_iterations);
+            over_budget += u64::from(plan.over_budget);
             if plan.status.is_fresh() {
                 fresh += 1;
             } else {
@@ -584,6 +588,7 @@ pub fn run_with_faults(
         qp_limit,
         qp_other,
         skipped_busy,
+        over_budget,
         p50_ms: percentile_ms(&tick_ns, 0.5),
         p99_ms: percentile_ms(&tick_ns, 0.99),
         max_ms: tick_ns.last().map_or(0.0, |v| *v as f64 * 1e-6),

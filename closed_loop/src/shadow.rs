@@ -25,6 +25,8 @@ pub struct ShadowTimes {
     pub states: Vec<[f64; NX]>,
     /// Ticks whose plan was fresh (not held after a failed QP or an invalid state).
     pub fresh: u64,
+    /// Ticks that reached the planner's tick budget (`Plan::over_budget`).
+    pub over_budget: u64,
 }
 
 /// A planner that drives with `driver` and runs `shadow` on every `every`-th state.
@@ -55,6 +57,7 @@ impl Shadow {
             sqp_iterations: Vec::with_capacity(capacity),
             states: Vec::with_capacity(capacity),
             fresh: 0,
+            over_budget: 0,
         };
         Self {
             driver,
@@ -89,6 +92,7 @@ impl Planner for Shadow {
             t.sqp_iterations.push(p.sqp_iterations);
             t.states.push(*state);
             t.fresh += u64::from(p.status.is_fresh());
+            t.over_budget += u64::from(p.over_budget);
         }
         self.count = self.count.wrapping_add(1);
         self.driver.tick(state)

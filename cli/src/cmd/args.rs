@@ -41,3 +41,28 @@ impl OutDirArg {
         Ok(&self.dir)
     }
 }
+
+/// `--tick-budget-ms MS`: the wall time a controller tick may take.
+#[derive(Clone, Copy, Debug, Default, clap::Args)]
+pub struct TickBudgetArg {
+    /// Wall time a controller tick may take [ms] (`controller::rti`, "Tick budget"): the QP
+    /// stops at it and no SQP iteration starts that would not fit. Default: none, so that a
+    /// run does the same work on every machine; with one, it depends on the machine.
+    #[arg(long = "tick-budget-ms", value_name = "MS")]
+    pub ms: Option<f64>,
+}
+
+impl TickBudgetArg {
+    /// The budget, or a clear error for one that is not a positive number of milliseconds.
+    pub fn budget(&self) -> anyhow::Result<Option<std::time::Duration>> {
+        self.ms
+            .map(|ms| {
+                anyhow::ensure!(
+                    ms.is_finite() && ms > 0.0 && ms <= 10_000.0,
+                    "--tick-budget-ms must be in (0, 10000] ms, got {ms}"
+                );
+                Ok(std::time::Duration::from_secs_f64(ms * 1e-3))
+            })
+            .transpose()
+    }
+}

@@ -9,7 +9,7 @@ use closed_loop::{
 use model::scenario::Scenario;
 use serde::Serialize;
 
-use crate::cmd::args::VehicleArg;
+use crate::cmd::args::{TickBudgetArg, VehicleArg};
 use crate::plot::{LineChart, Series};
 
 /// Measure tick latency (p50/p99/max) and where it goes over closed-loop laps on the plant.
@@ -68,6 +68,8 @@ pub struct Args {
     #[arg(long)]
     pub core: Option<usize>,
     #[command(flatten)]
+    pub tick_budget: TickBudgetArg,
+    #[command(flatten)]
     pub vehicle: VehicleArg,
 }
 
@@ -108,6 +110,10 @@ pub struct Report {
     pub outcome: String,
     pub ticks: u64,
     pub fresh_ticks: u64,
+    /// The tick budget [ms] (`--tick-budget-ms`; none by default), and the ticks that
+    /// reached it.
+    pub tick_budget_ms: Option<f64>,
+    pub over_budget_ticks: u64,
     pub tick: Percentiles,
     pub linearize: Percentiles,
     pub qp_solve: Percentiles,
@@ -132,6 +138,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
     spec.samples = args.samples;
     spec.backend = backend;
     spec.sqp.threads = args.threads;
+    spec.tick_budget = args.tick_budget.budget()?;
     if let Some(n) = args.sqp_iterations {
         anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
         spec.iterations_per_tick = n;
@@ -165,6 +172,8 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         outcome: result.outcome.label().to_owned(),
         ticks: t.ticks,
         fresh_ticks: t.fresh,
+        tick_budget_ms: args.tick_budget.ms,
+        over_budget_ticks: t.over_budget,
         tick: Percentiles {
             p50_ms: t.p50_ms,
             p99_ms: t.p99_ms,
@@ -236,6 +245,8 @@ fn shadow(
         outcome: result.outcome.label().to_owned(),
         ticks: t.tick_ns.len() as u64,
         fresh_ticks: t.fresh,
+        tick_budget_ms: args.tick_budget.ms,
+        over_budget_ticks: t.over_budget,
         tick: ms(&t.tick_ns),
         linearize: ms(&t.linearize_ns),
         qp_solve: ms(&t.solve_ns),
@@ -480,5 +491,11 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         "QP iterations per QP (each tick's last): mean {:.1}, max {}; SQP iterations per tick: mean {:.2}",
         r.qp_iterations_mean, r.qp_iterations_max, r.sqp_iterations_mean
     );
+    if let Some(ms) = r.tick_budget_ms {
+        println!(
+            "tick budget {ms} ms: reached in {} of {} ticks",
+            r.over_budget_ticks, r.ticks
+        );
+    }
     Ok(())
 }

@@ -7,7 +7,7 @@ use anyhow::Context;
 use closed_loop::experiment::{ControllerConfig, Lab, PerturbationRange, Plan, Record, Summary};
 use closed_loop::{BackendKind, ComputeDelay, ControllerKind};
 
-use crate::cmd::args::VehicleArg;
+use crate::cmd::args::{TickBudgetArg, VehicleArg};
 use crate::cmd::experiment::{print_progress, scenarios, summary_text, write_json};
 
 /// Race a controller on a scenario: `--runs` runs of `--laps` flying laps each. With more than
@@ -67,6 +67,8 @@ pub struct Args {
     #[arg(long, default_value = "condensed-ipm")]
     pub backend: String,
     #[command(flatten)]
+    pub tick_budget: TickBudgetArg,
+    #[command(flatten)]
     pub vehicle: VehicleArg,
 }
 
@@ -100,6 +102,7 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
     if let Some(rate) = args.rate_hz {
         controller.rate_hz = rate;
     }
+    controller.spec.tick_budget = args.tick_budget.budget()?;
     let scenario = scenarios(
         std::slice::from_ref(&args.scenario),
         lab.world.track.lap_length(),
