@@ -176,11 +176,8 @@ fn run(args: Args) -> Result<(), String> {
         .tick_budget_ms
         .or(table.tick_budget_ms)
         .unwrap_or(TICK_BUDGET_OF_PERIOD * 1e3 / rate);
-    if !(budget_ms.is_finite() && budget_ms > 0.0 && budget_ms <= 10_000.0) {
-        return Err(format!(
-            "{file_name}: `controller.tick_budget_ms` must be in (0, 10000] ms, got {budget_ms}"
-        ));
-    }
+    let budget = spec::tick_budget_from_ms(budget_ms)
+        .map_err(|e| format!("{file_name}: `controller.tick_budget_ms` {e}"))?;
     if !(1..=1000).contains(&table.wake_timeout_ms) {
         return Err(format!(
             "{file_name}: `controller.wake_timeout_ms` must be in 1..=1000, got {}",
@@ -194,7 +191,7 @@ fn run(args: Args) -> Result<(), String> {
     let tires = TireSets::builtin();
     let mut spec = ControllerSpec::new(kind);
     spec.backend = backend;
-    spec.tick_budget = Some(core::time::Duration::from_secs_f64(budget_ms * 1e-3));
+    spec.tick_budget = Some(budget);
     let reference_file = match &args.reference {
         Some(p) => ReferenceFile::load(p).map_err(|e| e.to_string())?,
         None => ReferenceFile::builtin(),

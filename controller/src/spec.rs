@@ -151,6 +151,24 @@ pub const RISK_AVERSE_ITERATIONS_PER_TICK: usize = 3;
 /// the default.
 pub const NOMINAL_QP_TOLERANCE: f64 = 1e-7;
 
+/// Longest tick budget that configuration may ask for [ms]: a longer one is a typo.
+pub const TICK_BUDGET_MAX_MS: f64 = 10_000.0;
+
+/// A tick budget that is not a number of milliseconds in `(0, TICK_BUDGET_MAX_MS]`.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("must be in (0, {TICK_BUDGET_MAX_MS}] ms, got {0}")]
+pub struct BadTickBudget(pub f64);
+
+/// The tick budget ([`ControllerSpec::tick_budget`]) of `ms` milliseconds from configuration
+/// or a command line.
+pub fn tick_budget_from_ms(ms: f64) -> Result<Duration, BadTickBudget> {
+    if ms.is_finite() && ms > 0.0 && ms <= TICK_BUDGET_MAX_MS {
+        Ok(Duration::from_secs_f64(ms * 1e-3))
+    } else {
+        Err(BadTickBudget(ms))
+    }
+}
+
 /// The condensed IPM's settings for a controller of `kind`.
 pub fn condensed_ipm_settings(kind: ControllerKind) -> CondensedIpmSettings {
     let default = CondensedIpmSettings::default();

@@ -57,11 +57,8 @@ impl TickBudgetArg {
     pub fn budget(&self) -> anyhow::Result<Option<std::time::Duration>> {
         self.ms
             .map(|ms| {
-                anyhow::ensure!(
-                    ms.is_finite() && ms > 0.0 && ms <= 10_000.0,
-                    "--tick-budget-ms must be in (0, 10000] ms, got {ms}"
-                );
-                Ok(std::time::Duration::from_secs_f64(ms * 1e-3))
+                controller::spec::tick_budget_from_ms(ms)
+                    .map_err(|e| anyhow::anyhow!("--tick-budget-ms {e}"))
             })
             .transpose()
     }
