@@ -279,7 +279,8 @@ impl<B: QpBackend> Rti<B> {
         let deadline = self.tick_budget.map(|b| start + b);
         self.sqp.set_qp_deadline(deadline);
         let mut report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
-        let mut over_budget = report.qp_status == QpStatus::MaxTime;
+        // set where an iteration is not started; a QP stopped at the deadline is caught below
+        let mut over_budget = false;
         let mut iterations = 1;
         // the first iteration's share includes the shift: an overestimate, on the safe side
         let mut longest = start.elapsed();
@@ -297,14 +298,13 @@ impl<B: QpBackend> Rti<B> {
             if next.status == SqpStatus::QpFailed && next.qp_status == QpStatus::MaxTime {
                 // out of time, not failed: the previous iteration's step stands (a failed QP
                 // leaves the nominal iterate as it was)
-                over_budget = true;
                 break;
             }
             report = next;
             longest = longest.max(t.elapsed());
         }
         self.sqp.set_qp_deadline(None);
-        // also when the last iteration ran past the deadline outside the QP
+        // a QP stopped at the deadline, or an iteration that ran past it
         over_budget |= deadline.is_some_and(|d| Instant::now() >= d);
         self.initialized = true;
         self.plan.s0 = s0;
