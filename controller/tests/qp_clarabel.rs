@@ -8,7 +8,7 @@ use controller::qp::{
     InitialNode, MatXX, MpcQp, QpBackend, QpDims, QpSolution, QpStatus, SetupError, VecU, VecX,
 };
 use model::vehicle::ix;
-use qp_support::{Shape, active_count, max_diff, random_qp, rng};
+use qp_support::{Shape, active_count, max_diff, random_qp, rng, spoiled};
 
 const TOL: f64 = 1e-6;
 
@@ -193,25 +193,7 @@ fn bad_numbers_are_invalid_data_and_leave_the_solution_alone() {
     let (qp, _) = random_qp(&mut rng(9), d, &Shape::default());
     let mut b = backend(&d);
     let untouched = QpSolution::new(&d);
-    type Spoil = fn(&mut MpcQp);
-    let bad: [(&str, Spoil); 9] = [
-        ("NaN in A", |q| q.dynamics[1].a[(2, 3)] = f64::NAN),
-        ("NaN in a bound", |q| q.u_lo[0][0] = f64::NAN),
-        ("inf in the Hessian", |q| q.hx[2][0] = f64::INFINITY),
-        ("inf in b_plus", |q| {
-            q.cvar.as_mut().unwrap().b_plus[0] = f64::INFINITY
-        }),
-        ("NaN in a node row", |q| q.node_rows[0].cu[1] = f64::NAN),
-        ("lower bound +inf", |q| q.u_lo[1][2] = f64::INFINITY),
-        ("upper bound -inf", |q| {
-            q.node_rows[1].hi = f64::NEG_INFINITY
-        }),
-        ("e_index moved", |q| q.cvar.as_mut().unwrap().e_index = 0),
-        ("short array", |q| _ = q.gx.pop()),
-    ];
-    for (what, spoil) in bad {
-        let mut q = qp.clone();
-        spoil(&mut q);
+    for (what, q) in spoiled(&qp) {
         let mut sol = QpSolution::new(&d);
         assert_eq!(b.solve(&q, &mut sol), QpStatus::InvalidData, "{what}");
         assert_eq!(sol, untouched, "{what}");

@@ -16,7 +16,7 @@ use controller::qp::{
 use controller::rti::Rti;
 use controller::sqp::SqpSettings;
 use model::vehicle::ix;
-use qp_support::{Shape, active_count, max_diff, random_qp, rng};
+use qp_support::{Shape, active_count, max_diff, random_qp, rng, spoiled};
 use std::time::{Duration, Instant};
 
 fn dims(horizon: usize, particles: usize, node_rows: usize) -> QpDims {
@@ -316,24 +316,7 @@ fn bad_numbers_are_invalid_data_and_leave_the_solution_alone() {
     let (qp, _) = random_qp(&mut rng(9), d, &Shape::default());
     let mut b = ipm(&d);
     let untouched = QpSolution::new(&d);
-    type Spoil = fn(&mut MpcQp);
-    let bad: [(&str, Spoil); 8] = [
-        ("NaN in A", |q| q.dynamics[1].a[(2, 3)] = f64::NAN),
-        ("NaN in a bound", |q| q.u_lo[0][0] = f64::NAN),
-        ("inf in the Hessian", |q| q.hx[2][0] = f64::INFINITY),
-        ("NaN in b_plus", |q| {
-            q.cvar.as_mut().unwrap().b_plus[0] = f64::NAN
-        }),
-        ("lower bound +inf", |q| q.u_lo[1][2] = f64::INFINITY),
-        ("upper bound -inf", |q| {
-            q.node_rows[1].hi = f64::NEG_INFINITY
-        }),
-        ("e_index moved", |q| q.cvar.as_mut().unwrap().e_index = 0),
-        ("short array", |q| _ = q.gx.pop()),
-    ];
-    for (what, spoil) in bad {
-        let mut q = qp.clone();
-        spoil(&mut q);
+    for (what, q) in spoiled(&qp) {
         let mut sol = QpSolution::new(&d);
         assert_eq!(b.solve(&q, &mut sol), QpStatus::InvalidData, "{what}");
         assert_eq!(sol, untouched, "{what}");

@@ -242,3 +242,37 @@ pub fn active_count(sol: &QpSolution) -> usize {
         + sol.mu_y.iter().filter(|v| big(v)).count()
         + usize::from(big(&sol.mu_sum))
 }
+
+/// Copies of `qp` each spoiled in one way that makes it invalid data for every backend: a
+/// non-finite number where only finite ones make sense, a bound that no value can meet, a
+/// CVaR index off the lateral offset, an array of the wrong length. Needs `M ≥ 1`, three
+/// nodes and two node rows in all.
+pub fn spoiled(qp: &MpcQp) -> Vec<(&'static str, MpcQp)> {
+    type Spoil = fn(&mut MpcQp);
+    let spoils: [(&str, Spoil); 10] = [
+        ("NaN in A", |q| q.dynamics[1].a[(2, 3)] = f64::NAN),
+        ("NaN in a bound", |q| q.u_lo[0][0] = f64::NAN),
+        ("inf in the Hessian", |q| q.hx[2][0] = f64::INFINITY),
+        ("inf in b_plus", |q| {
+            q.cvar.as_mut().unwrap().b_plus[0] = f64::INFINITY
+        }),
+        ("NaN in b_plus", |q| {
+            q.cvar.as_mut().unwrap().b_plus[0] = f64::NAN
+        }),
+        ("NaN in a node row", |q| q.node_rows[0].cu[1] = f64::NAN),
+        ("lower bound +inf", |q| q.u_lo[1][2] = f64::INFINITY),
+        ("upper bound -inf", |q| {
+            q.node_rows[1].hi = f64::NEG_INFINITY
+        }),
+        ("e_index moved", |q| q.cvar.as_mut().unwrap().e_index = 0),
+        ("short array", |q| _ = q.gx.pop()),
+    ];
+    spoils
+        .into_iter()
+        .map(|(what, spoil)| {
+            let mut q = qp.clone();
+            spoil(&mut q);
+            (what, q)
+        })
+        .collect()
+}
