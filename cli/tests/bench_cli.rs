@@ -64,6 +64,61 @@ fn bad_bench_arguments_are_clear_errors() {
             "{ms}: {err}"
         );
     }
+    for k in ["0", "101"] {
+        let (ok, err) = ramp_bench(&["--repeat", k]);
+        assert!(
+            !ok && err.contains(&format!("--repeat must be in 1..=100, got {k}")),
+            "{k}: {err}"
+        );
+    }
+    let (ok, err) = ramp_bench(&["--repeat", "2", "--backend", "condensed-ipm,clarabel"]);
+    assert!(!ok && err.contains("--repeat takes one --backend"), "{err}");
+    let (ok, err) = ramp_bench(&[
+        "--repeat",
+        "2",
+        "--controller",
+        "risk-averse",
+        "--samples-sweep",
+        "1",
+    ]);
+    assert!(
+        !ok && err.contains("--repeat takes no --samples-sweep"),
+        "{err}"
+    );
+}
+
+/// `--repeat` runs the same lap again: the same ticks and QP iterations every time, one
+/// report per run; only the times may differ.
+#[test]
+fn repeated_runs_do_the_same_work() {
+    let o = Command::new(env!("CARGO_BIN_EXE_ramp"))
+        .args([
+            "bench",
+            "--controller",
+            "nominal",
+            "--rate-hz",
+            "20",
+            "--repeat",
+            "2",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let reports: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let reports = reports.as_array().expect("one report per run");
+    assert_eq!(reports.len(), 2);
+    for f in [
+        "outcome",
+        "ticks",
+        "fresh_ticks",
+        "qp_iterations_mean",
+        "qp_iterations_max",
+    ] {
+        assert_eq!(reports[0][f], reports[1][f], "{f}");
+    }
+    assert_eq!(reports[0]["outcome"], "completed");
+    assert!(reports[0]["tick"]["p99_ms"].as_f64().unwrap() > 0.0);
 }
 
 /// Both backends side by side plan on the same states: the same driver, so the same number

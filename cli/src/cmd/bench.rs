@@ -71,6 +71,11 @@ pub struct Args {
     pub tick_budget: TickBudgetArg,
     #[command(flatten)]
     pub vehicle: VehicleArg,
+    /// Run the benchmark this many times, one after the other, and print each run's
+    /// percentiles and their spread (1..=100): the same ticks every time, so what differs is
+    /// the machine. One backend, no `--samples-sweep`.
+    #[arg(long, default_value_t = 1)]
+    pub repeat: u32,
 }
 
 impl Args {
@@ -435,6 +440,7 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
             .map_err(|why| anyhow::anyhow!("--core: {why}"))?;
     }
     if args.backend.len() > 1 {
+        anyhow::ensure!(args.repeat == 1, "--repeat takes one --backend");
         let reports = side_by_side(&args)?;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&reports)?);
@@ -444,34 +450,25 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     if !args.samples_sweep.is_empty() {
+        anyhow::ensure!(args.repeat == 1, "--repeat takes no --samples-sweep");
         let reports = sweep_samples(&args)?;
         return write_sweep(&args, &reports);
+    }
+    if args.repeat != 1 {
+        let reports = repeated(&args)?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&reports)?);
+        } else {
+            print_repeated(&args, &reports);
+        }
+        return Ok(());
     }
     let r = measure(&args)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());
     }
-    println!(
-        "{} MPC (M = {}, N = {}, {}, {} SQP iteration(s) a tick, {} thread(s)) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
-        r.controller,
-        r.samples,
-        r.horizon,
-        r.backend,
-        r.iterations_per_tick,
-        r.threads,
-        r.rate_hz,
-        if r.shadow {
-            " in shadow mode (the nominal MPC drove)"
-        } else {
-            ""
-        },
-        args.laps,
-        r.scenario,
-        r.outcome,
-        r.ticks,
-        r.fresh_ticks
-    );
+    print_heading(&args, &r);
     println!(
         "{:<14} {:>9} {:>9} {:>9}",
         "stage", "p50 ms", "p99 ms", "max ms"
@@ -498,4 +495,90 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Most runs of `--repeat`: more would only measure the same hour of the machine longer.
+const REPEAT_MAX: u32 = 100;
+
+/// `measure` `args.repeat` times, one run after the other.
+pub fn repeated(args: &Args) -> anyhow::Result<Vec<Report>> {
+    anyhow::ensure!(
+        (1..=REPEAT_MAX).contains(&args.repeat),
+        "--repeat must be in 1..={REPEAT_MAX}, got {}",
+        args.repeat
+    );
+    anyhow::ensure!(args.backend.len() == 1, "--repeat takes one --backend");
+    anyhow::ensure!(
+        args.dump_states.is_none(),
+        "--repeat takes no --dump-states"
+    );
+    (1..=args.repeat)
+        .map(|k| {
+            eprintln!("run {k} of {} ...", args.repeat);
+            measure(args)
+        })
+        .collect()
+}
+
+/// Each run's tick and QP percentiles, then the spread of each over the runs.
+fn print_repeated(args: &Args, reports: &[Report]) {
+    let Some(first) = reports.first() else {
+        return;
+    };
+    print_heading(args, first);
+    println!(
+        "{:>4} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "run", "tick p50", "p99", "max", "QP p50", "p99", "max"
+    );
+    for (k, r) in reports.iter().enumerate() {
+        println!(
+            "{:>4} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+            k + 1,
+            r.tick.p50_ms,
+            r.tick.p99_ms,
+            r.tick.max_ms,
+            r.qp_solve.p50_ms,
+            r.qp_solve.p99_ms,
+            r.qp_solve.max_ms
+        );
+    }
+    let spread = |f: fn(&Report) -> f64| {
+        let mut v: Vec<f64> = reports.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        };
+        format!("{:.3} / {:.3} / {:.3}", v[0], median, v[n - 1])
+    };
+    println!("over {} runs, min / median / max [ms]:", reports.len());
+    println!("  tick p50 {}", spread(|r| r.tick.p50_ms));
+    println!("  tick p99 {}", spread(|r| r.tick.p99_ms));
+    println!("  QP p99   {}", spread(|r| r.qp_solve.p99_ms));
+}
+
+/// The line that says what ran: controller, sizes, backend, rate, outcome, ticks.
+fn print_heading(args: &Args, r: &Report) {
+    println!(
+        "{} MPC (M = {}, N = {}, {}, {} SQP iteration(s) a tick, {} thread(s)) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
+        r.controller,
+        r.samples,
+        r.horizon,
+        r.backend,
+        r.iterations_per_tick,
+        r.threads,
+        r.rate_hz,
+        if r.shadow {
+            " in shadow mode (the nominal MPC drove)"
+        } else {
+            ""
+        },
+        args.laps,
+        r.scenario,
+        r.outcome,
+        r.ticks,
+        r.fresh_ticks
+    );
 }
