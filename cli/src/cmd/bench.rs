@@ -72,8 +72,8 @@ pub struct Args {
     #[command(flatten)]
     pub vehicle: VehicleArg,
     /// Run the benchmark this many times, one after the other, and print each run's
-    /// percentiles and their spread (1..=100): the same ticks every time, so what differs is
-    /// the machine. One backend, no `--samples-sweep`.
+    /// percentiles and their spread (1..=100). Without a tick budget every run does the same
+    /// ticks, so what differs is the machine. One backend, no `--samples-sweep`.
     #[arg(long, default_value_t = 1)]
     pub repeat: u32,
 }
@@ -527,19 +527,20 @@ fn print_repeated(args: &Args, reports: &[Report]) {
     };
     print_heading(args, first);
     println!(
-        "{:>4} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "run", "tick p50", "p99", "max", "QP p50", "p99", "max"
+        "{:>4} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
+        "run", "tick p50", "p99", "max", "QP p50", "p99", "max", "fresh"
     );
     for (k, r) in reports.iter().enumerate() {
         println!(
-            "{:>4} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+            "{:>4} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>7}",
             k + 1,
             r.tick.p50_ms,
             r.tick.p99_ms,
             r.tick.max_ms,
             r.qp_solve.p50_ms,
             r.qp_solve.p99_ms,
-            r.qp_solve.max_ms
+            r.qp_solve.max_ms,
+            r.fresh_ticks
         );
     }
     let spread = |f: fn(&Report) -> f64| {
