@@ -14,6 +14,19 @@ fn ramp_bench(args: &[&str]) -> (bool, String) {
     )
 }
 
+/// The reports of a `ramp bench … --json` that prints several (one per backend or run).
+fn ramp_bench_json(args: &[&str]) -> Vec<serde_json::Value> {
+    let o = Command::new(env!("CARGO_BIN_EXE_ramp"))
+        .arg("bench")
+        .args(args)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let reports: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    reports.as_array().expect("a list of reports").clone()
+}
+
 #[test]
 fn bad_bench_arguments_are_clear_errors() {
     let (ok, err) = ramp_bench(&["--controller", "nominal", "--samples-sweep", "5"]);
@@ -91,22 +104,14 @@ fn bad_bench_arguments_are_clear_errors() {
 /// report per run; only the times may differ.
 #[test]
 fn repeated_runs_do_the_same_work() {
-    let o = Command::new(env!("CARGO_BIN_EXE_ramp"))
-        .args([
-            "bench",
-            "--controller",
-            "nominal",
-            "--rate-hz",
-            "20",
-            "--repeat",
-            "2",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let reports: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let reports = reports.as_array().expect("one report per run");
+    let reports = ramp_bench_json(&[
+        "--controller",
+        "nominal",
+        "--rate-hz",
+        "20",
+        "--repeat",
+        "2",
+    ]);
     assert_eq!(reports.len(), 2);
     for f in [
         "outcome",
@@ -125,27 +130,19 @@ fn repeated_runs_do_the_same_work() {
 /// of shadow ticks, each backend named in its own report.
 #[test]
 fn both_backends_run_side_by_side_on_the_same_states() {
-    let o = Command::new(env!("CARGO_BIN_EXE_ramp"))
-        .args([
-            "bench",
-            "--controller",
-            "nominal",
-            "--backend",
-            "condensed-ipm,clarabel",
-            "--rate-hz",
-            "20",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let reports: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let reports = reports.as_array().expect("one report per backend");
+    let reports = ramp_bench_json(&[
+        "--controller",
+        "nominal",
+        "--backend",
+        "condensed-ipm,clarabel",
+        "--rate-hz",
+        "20",
+    ]);
     let field = |r: &serde_json::Value, f: &str| r[f].clone();
     assert_eq!(reports.len(), 2);
     assert_eq!(field(&reports[0], "backend"), "condensed-ipm");
     assert_eq!(field(&reports[1], "backend"), "clarabel");
-    for r in reports {
+    for r in &reports {
         assert_eq!(field(r, "shadow"), true);
         assert_eq!(field(r, "outcome"), "completed");
         assert_eq!(field(r, "ticks"), field(&reports[0], "ticks"));

@@ -439,29 +439,17 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         rt_process::realtime::pin_current_thread(cpu)
             .map_err(|why| anyhow::anyhow!("--core: {why}"))?;
     }
-    if args.backend.len() > 1 {
-        anyhow::ensure!(args.repeat == 1, "--repeat takes one --backend");
-        let reports = side_by_side(&args)?;
-        if args.json {
-            println!("{}", serde_json::to_string_pretty(&reports)?);
-        } else {
-            print_side_by_side(&args, &reports);
-        }
-        return Ok(());
-    }
-    if !args.samples_sweep.is_empty() {
-        anyhow::ensure!(args.repeat == 1, "--repeat takes no --samples-sweep");
-        let reports = sweep_samples(&args)?;
-        return write_sweep(&args, &reports);
-    }
     if args.repeat != 1 {
         let reports = repeated(&args)?;
-        if args.json {
-            println!("{}", serde_json::to_string_pretty(&reports)?);
-        } else {
-            print_repeated(&args, &reports);
-        }
-        return Ok(());
+        return print_reports(&args, &reports, print_repeated);
+    }
+    if args.backend.len() > 1 {
+        let reports = side_by_side(&args)?;
+        return print_reports(&args, &reports, print_side_by_side);
+    }
+    if !args.samples_sweep.is_empty() {
+        let reports = sweep_samples(&args)?;
+        return write_sweep(&args, &reports);
     }
     let r = measure(&args)?;
     if args.json {
@@ -509,6 +497,10 @@ pub fn repeated(args: &Args) -> anyhow::Result<Vec<Report>> {
     );
     anyhow::ensure!(args.backend.len() == 1, "--repeat takes one --backend");
     anyhow::ensure!(
+        args.samples_sweep.is_empty(),
+        "--repeat takes no --samples-sweep"
+    );
+    anyhow::ensure!(
         args.dump_states.is_none(),
         "--repeat takes no --dump-states"
     );
@@ -518,6 +510,20 @@ pub fn repeated(args: &Args) -> anyhow::Result<Vec<Report>> {
             measure(args)
         })
         .collect()
+}
+
+/// `reports` as JSON with `--json`, else as `table` prints them.
+fn print_reports(
+    args: &Args,
+    reports: &[Report],
+    table: fn(&Args, &[Report]),
+) -> anyhow::Result<()> {
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(reports)?);
+    } else {
+        table(args, reports);
+    }
+    Ok(())
 }
 
 /// Each run's tick and QP percentiles, then the spread of each over the runs.
