@@ -16,7 +16,6 @@ use actuator_bridge::process::{ActuatorProcess, METRICS};
 use actuator_bridge::{Actuator, ActuatorSettings, BUILTIN_MARGIN_M, StopPath};
 use clap::Parser;
 use controller::reference::ReferenceFile;
-use latency::Histograms;
 use model::{TireSets, VehicleConfig};
 use rt_process::driver::DriveSettings;
 use rt_process::startup::{Common, CommonArgs};
@@ -152,13 +151,7 @@ impl Default for ActuatorTable {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{NAME}: error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    rt_process::startup::exit_code(NAME, run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<(), String> {
@@ -168,11 +161,7 @@ fn run(args: Args) -> Result<(), String> {
         BUILTIN,
     )
     .map_err(|e| e.to_string())?;
-    let mut common = Common {
-        services: file.services,
-        process: file.process,
-    };
-    common.apply_args(&args.common, &file_name)?;
+    let common = Common::from_tables(file.services, file.process, &args.common, &file_name)?;
     if !(100..=100_000).contains(&file.actuator.period_us) {
         return Err(format!(
             "{file_name}: `actuator.period_us` must be in 100..=100000, got {}",
@@ -208,17 +197,15 @@ fn run(args: Args) -> Result<(), String> {
         rt_process::startup::print_checked(NAME, &file_name, &common);
         return Ok(());
     }
-    let hist = Arc::new(Histograms::new(METRICS));
-    latency::install_global(Arc::clone(&hist)).map_err(|e| e.to_string())?;
-    let node = rt_process::startup::start(NAME, &common.process)?;
-    let monitor = rt_process::startup::spawn_peer_monitor(
+    let mut started = rt_process::startup::start_measured(
         NAME,
         &common.process,
+        METRICS,
         &["controller", "estimator_bridge", "plant_sim"],
-        core::time::Duration::from_secs(1),
-    );
+    )?;
+    let hist = Arc::clone(&started.histograms);
     let mut process = ActuatorProcess::new(
-        &node,
+        &started.node,
         &common.services,
         actuator,
         file.actuator.period_us * 1000,
@@ -259,8 +246,6 @@ fn run(args: Args) -> Result<(), String> {
         "steady_state": end.steady_json(),
         "failure": end.failure.as_ref().map(ToString::to_string),
     });
-    let path =
-        rt_process::finish::write_report(NAME, &hist, &common.process.report_dir, monitor, extra)?;
-    eprintln!("{NAME}: report written to {}", path.display());
+    started.write_report(NAME, &common.process.report_dir, extra)?;
     end.into_result()
 }

@@ -18,8 +18,7 @@ use clap::Parser;
 use controller::process::{ControllerProcess, ControllerTiming, METRICS};
 use controller::reference::ReferenceFile;
 use controller::spec::{self, BackendKind, ControllerKind, ControllerSpec};
-use faults::{FaultPlan, Injector};
-use latency::Histograms;
+use faults::{FaultPlan, ProcessFaults};
 use model::{TireSets, VehicleConfig};
 use rt_process::driver::DriveSettings;
 use rt_process::startup::{Common, CommonArgs};
@@ -128,13 +127,7 @@ impl Default for ControllerTable {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{NAME}: error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    rt_process::startup::exit_code(NAME, run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<(), String> {
@@ -144,11 +137,7 @@ fn run(args: Args) -> Result<(), String> {
         BUILTIN,
     )
     .map_err(|e| e.to_string())?;
-    let mut common = Common {
-        services: file.services,
-        process: file.process,
-    };
-    common.apply_args(&args.common, &file_name)?;
+    let common = Common::from_tables(file.services, file.process, &args.common, &file_name)?;
     let table = file.controller;
     let kind: ControllerKind = args
         .controller
@@ -201,58 +190,53 @@ fn run(args: Args) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let planner = spec::build(&spec, &vehicle, &tires, &reference)
         .map_err(|e| format!("building the {kind} controller: {e}"))?;
-    let fault_file = args.faults.as_ref().or(table.faults.as_ref());
-    let injector = match fault_file {
-        Some(path) => {
-            let plan = FaultPlan::load(path).map_err(|e| e.to_string())?;
-            let injector = Injector::new(&plan.controller_part(), reference.lap_m())
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-            Some((path, injector))
-        }
-        None => None,
-    };
+    let faults = args
+        .faults
+        .as_ref()
+        .or(table.faults.as_ref())
+        .map(|path| {
+            ProcessFaults::load(
+                path,
+                FaultPlan::controller_part,
+                reference.lap_m(),
+                "controller",
+            )
+        })
+        .transpose()?;
 
     if args.common.check_config {
         rt_process::startup::print_checked(NAME, &file_name, &common);
-        if let Some((path, injector)) = &injector {
-            println!(
-                "{NAME}: fault plan {} is usable ({})",
-                path.display(),
-                if injector.is_active() {
-                    "controller faults"
-                } else {
-                    "no controller faults"
-                }
-            );
+        if let Some(f) = &faults {
+            println!("{}", f.checked_line(NAME));
         }
         return Ok(());
     }
-    let hist = Arc::new(Histograms::new(METRICS));
-    latency::install_global(Arc::clone(&hist)).map_err(|e| e.to_string())?;
-    let node = rt_process::startup::start(NAME, &common.process)?;
-    let monitor = rt_process::startup::spawn_peer_monitor(
+    let mut started = rt_process::startup::start_measured(
         NAME,
         &common.process,
+        METRICS,
         &["estimator_bridge", "actuator_bridge"],
-        core::time::Duration::from_secs(1),
-    );
+    )?;
+    let hist = Arc::clone(&started.histograms);
     let timing = ControllerTiming {
         period_ns: (1e9 / rate).round() as u64,
         wake_timeout: core::time::Duration::from_millis(table.wake_timeout_ms),
         prime_iterations: table.prime_iterations,
         lap_m: reference.lap_m(),
     };
-    let mut process =
-        ControllerProcess::new(&node, &common.services, planner, timing, Arc::clone(&hist))
-            .map_err(|e| e.to_string())?;
-    if let Some((path, injector)) = injector {
-        if injector.is_active() {
-            eprintln!(
-                "{NAME}: injecting the controller faults of {}",
-                path.display()
-            );
+    let mut process = ControllerProcess::new(
+        &started.node,
+        &common.services,
+        planner,
+        timing,
+        Arc::clone(&hist),
+    )
+    .map_err(|e| e.to_string())?;
+    if let Some(f) = faults {
+        if let Some(line) = f.injecting_line(NAME) {
+            eprintln!("{line}");
         }
-        process = process.with_faults(injector);
+        process = process.with_faults(f.injector);
     }
     eprintln!(
         "{NAME}: {kind} at {rate} Hz ({}, tick budget {budget_ms} ms), waiting for states on {}",
@@ -289,9 +273,7 @@ fn run(args: Args) -> Result<(), String> {
         "steady_state": end.steady_json(),
         "failure": end.failure.as_ref().map(ToString::to_string),
     });
-    let path =
-        rt_process::finish::write_report(NAME, &hist, &common.process.report_dir, monitor, extra)?;
-    eprintln!("{NAME}: report written to {}", path.display());
+    started.write_report(NAME, &common.process.report_dir, extra)?;
     end.into_result()
 }
 

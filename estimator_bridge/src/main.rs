@@ -17,8 +17,7 @@ use clap::Parser;
 use controller::reference::ReferenceFile;
 use estimator_bridge::process::{EstimatorProcess, METRICS};
 use estimator_bridge::{Estimator, EstimatorSettings};
-use faults::{FaultPlan, Injector};
-use latency::Histograms;
+use faults::{FaultPlan, ProcessFaults};
 use model::VehicleConfig;
 use rt_process::driver::DriveSettings;
 use rt_process::startup::{Common, CommonArgs};
@@ -89,13 +88,7 @@ impl Default for EstimatorTable {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{NAME}: error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    rt_process::startup::exit_code(NAME, run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<(), String> {
@@ -105,11 +98,7 @@ fn run(args: Args) -> Result<(), String> {
         BUILTIN,
     )
     .map_err(|e| e.to_string())?;
-    let mut common = Common {
-        services: file.services,
-        process: file.process,
-    };
-    common.apply_args(&args.common, &file_name)?;
+    let common = Common::from_tables(file.services, file.process, &args.common, &file_name)?;
     if !(1..=1000).contains(&file.estimator.wake_timeout_ms) {
         return Err(format!(
             "{file_name}: `estimator.wake_timeout_ms` must be in 1..=1000, got {}",
@@ -130,53 +119,40 @@ fn run(args: Args) -> Result<(), String> {
     let lap_m = path.length();
     let estimator = Estimator::new(path, EstimatorSettings::for_vehicle(&vehicle.chassis))
         .map_err(|e| format!("estimator settings: {e}"))?;
-    let injector = match args.faults.as_ref().or(file.estimator.faults.as_ref()) {
-        Some(path) => {
-            let plan = FaultPlan::load(path).map_err(|e| e.to_string())?;
-            let injector = Injector::new(&plan.estimator_part(), lap_m)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-            Some((path, injector))
-        }
-        None => None,
-    };
+    let faults = args
+        .faults
+        .as_ref()
+        .or(file.estimator.faults.as_ref())
+        .map(|path| ProcessFaults::load(path, FaultPlan::estimator_part, lap_m, "INS"))
+        .transpose()?;
 
     if args.common.check_config {
         rt_process::startup::print_checked(NAME, &file_name, &common);
-        if let Some((path, injector)) = &injector {
-            println!(
-                "{NAME}: fault plan {} is usable ({})",
-                path.display(),
-                if injector.is_active() {
-                    "INS faults"
-                } else {
-                    "no INS faults"
-                }
-            );
+        if let Some(f) = &faults {
+            println!("{}", f.checked_line(NAME));
         }
         return Ok(());
     }
-    let hist = Arc::new(Histograms::new(METRICS));
-    latency::install_global(Arc::clone(&hist)).map_err(|e| e.to_string())?;
-    let node = rt_process::startup::start(NAME, &common.process)?;
-    let monitor = rt_process::startup::spawn_peer_monitor(
+    let mut started = rt_process::startup::start_measured(
         NAME,
         &common.process,
+        METRICS,
         &["plant_sim", "controller"],
-        core::time::Duration::from_secs(1),
-    );
+    )?;
+    let hist = Arc::clone(&started.histograms);
     let mut process = EstimatorProcess::new(
-        &node,
+        &started.node,
         &common.services,
         estimator,
         core::time::Duration::from_millis(file.estimator.wake_timeout_ms),
         Arc::clone(&hist),
     )
     .map_err(|e| e.to_string())?;
-    if let Some((path, injector)) = injector {
-        if injector.is_active() {
-            eprintln!("{NAME}: injecting the INS faults of {}", path.display());
+    if let Some(f) = faults {
+        if let Some(line) = f.injecting_line(NAME) {
+            eprintln!("{line}");
         }
-        process = process.with_faults(injector);
+        process = process.with_faults(f.injector);
     }
     eprintln!("{NAME}: waiting for INS samples on {}", common.services.ins);
 
@@ -209,8 +185,6 @@ fn run(args: Args) -> Result<(), String> {
         "steady_state": end.steady_json(),
         "failure": end.failure.as_ref().map(ToString::to_string),
     });
-    let path =
-        rt_process::finish::write_report(NAME, &hist, &common.process.report_dir, monitor, extra)?;
-    eprintln!("{NAME}: report written to {}", path.display());
+    started.write_report(NAME, &common.process.report_dir, extra)?;
     end.into_result()
 }

@@ -120,6 +120,64 @@ pub struct Injector {
     pub report: FaultReport,
 }
 
+/// One process's part of a fault plan file (`--faults FILE`), ready to inject: what the
+/// `controller` and `estimator_bridge` binaries load at start-up.
+#[derive(Debug)]
+pub struct ProcessFaults {
+    /// The plan file.
+    pub path: std::path::PathBuf,
+    /// The injector of the process's part.
+    pub injector: Injector,
+    /// What the part injects, for messages ("controller", "INS").
+    what: &'static str,
+}
+
+impl ProcessFaults {
+    /// The part `part` (e.g. [`FaultPlan::controller_part`]) of the plan in `path`, for a lap
+    /// of `lap_m` [m]; `what` names its faults in messages.
+    ///
+    /// # Errors
+    ///
+    /// The file that cannot be read, or the file and its first bad field.
+    pub fn load(
+        path: &std::path::Path,
+        part: fn(&FaultPlan) -> FaultPlan,
+        lap_m: f64,
+        what: &'static str,
+    ) -> Result<Self, String> {
+        let plan = FaultPlan::load(path).map_err(|e| e.to_string())?;
+        let injector =
+            Injector::new(&part(&plan), lap_m).map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            injector,
+            what,
+        })
+    }
+
+    /// `--check-config`'s line for process `name`: the plan is usable, and whether it holds
+    /// faults for this process.
+    pub fn checked_line(&self, name: &str) -> String {
+        let none = if self.injector.is_active() { "" } else { "no " };
+        format!(
+            "{name}: fault plan {} is usable ({none}{} faults)",
+            self.path.display(),
+            self.what
+        )
+    }
+
+    /// The start-up line for process `name` when the plan holds faults for it.
+    pub fn injecting_line(&self, name: &str) -> Option<String> {
+        self.injector.is_active().then(|| {
+            format!(
+                "{name}: injecting the {} faults of {}",
+                self.what,
+                self.path.display()
+            )
+        })
+    }
+}
+
 impl Injector {
     /// The injector of `plan` for a lap of `lap_m` [m].
     ///
@@ -375,5 +433,50 @@ mod tests {
         assert_eq!(inj.tick(2_000_000), TickFate::Drop);
         assert_eq!(inj.tick(302_000_000), TickFate::Run { extra_ns: 0 });
         assert!(inj.fault_end_s().is_some_and(|e| (e - 0.302).abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_process_loads_its_part_of_a_plan_file_and_says_what_it_injects() {
+        let dir = std::env::temp_dir().join(format!("ramp-process-faults-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("plan.toml");
+        // controller faults only: the estimator's part of it is empty
+        std::fs::write(&path, "[controller]\ndrop_every = 3\n").unwrap();
+
+        let c =
+            ProcessFaults::load(&path, FaultPlan::controller_part, 600.0, "controller").unwrap();
+        assert!(c.injector.is_active());
+        let shown = path.display().to_string();
+        assert_eq!(
+            c.checked_line("controller"),
+            format!("controller: fault plan {shown} is usable (controller faults)")
+        );
+        assert_eq!(
+            c.injecting_line("controller"),
+            Some(format!(
+                "controller: injecting the controller faults of {shown}"
+            ))
+        );
+        let e = ProcessFaults::load(&path, FaultPlan::estimator_part, 600.0, "INS").unwrap();
+        assert!(!e.injector.is_active());
+        assert_eq!(
+            e.checked_line("estimator_bridge"),
+            format!("estimator_bridge: fault plan {shown} is usable (no INS faults)")
+        );
+        assert_eq!(e.injecting_line("estimator_bridge"), None);
+
+        // a bad lap, a bad field and a missing file are errors that name the file
+        let lap = ProcessFaults::load(&path, FaultPlan::controller_part, 0.0, "controller");
+        assert!(lap.unwrap_err().contains(&shown));
+        std::fs::write(&path, "[controller]\ndrop_probability = 2.0\n").unwrap();
+        let bad = ProcessFaults::load(&path, FaultPlan::controller_part, 600.0, "controller");
+        let msg = bad.unwrap_err();
+        assert!(
+            msg.contains(&shown) && msg.contains("drop_probability"),
+            "{msg}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+        let gone = ProcessFaults::load(&path, FaultPlan::controller_part, 600.0, "controller");
+        assert!(gone.unwrap_err().contains(&shown));
     }
 }

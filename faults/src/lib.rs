@@ -22,7 +22,7 @@ pub mod injector;
 pub mod plan;
 pub mod report;
 
-pub use injector::{Injector, InsFate, TickFate};
+pub use injector::{Injector, InsFate, ProcessFaults, TickFate};
 pub use plan::{
     At, Burst, ControllerFaults, FaultError, FaultPlan, InsFault, InsFaultKind, Kill, LoadError,
     Stall,

@@ -1,14 +1,30 @@
 //! The start-up every process binary shares: command line, configuration, signals, real-time
-//! settings, the iceoryx2 node.
+//! settings, the iceoryx2 node, the latency histograms and the peer monitor.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::thread::JoinHandle;
 
+use latency::{Histograms, Metric};
 use serde::Deserialize;
 use shared_types::ServiceNames;
 
 use crate::config::ProcessSettings;
 use crate::ipc::{self, IpcNode};
-use crate::realtime;
+use crate::{finish, realtime};
+
+/// The exit of process `name` whose `run` returned `result`: success, or the error printed
+/// to stderr and failure.
+pub fn exit_code(name: &str, result: Result<(), String>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
 
 /// Flags every process takes.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -49,6 +65,23 @@ pub struct Common {
 }
 
 impl Common {
+    /// The `[services]` and `[process]` tables of `file` with the command-line overrides
+    /// applied and `[process]` validated ([`Common::apply_args`]).
+    ///
+    /// # Errors
+    ///
+    /// A message naming the file and key, or the bad flag.
+    pub fn from_tables(
+        services: ServiceNames,
+        process: ProcessSettings,
+        args: &CommonArgs,
+        file: &str,
+    ) -> Result<Self, String> {
+        let mut common = Self { services, process };
+        common.apply_args(args, file)?;
+        Ok(common)
+    }
+
     /// Applies the command-line overrides and validates `[process]`.
     ///
     /// # Errors
@@ -165,4 +198,56 @@ pub fn spawn_peer_monitor(
             }
         })
         .ok()
+}
+
+/// A process started by [`start_measured`]: its node, the latency histograms its spans record
+/// into, and the peer monitor.
+pub struct Measured {
+    /// The iceoryx2 node.
+    pub node: IpcNode,
+    /// The histograms of the process's metrics, installed as the global `tracing` subscriber.
+    pub histograms: Arc<Histograms>,
+    monitor: Option<JoinHandle<()>>,
+}
+
+/// [`start`] process `name`, with histograms for `metrics` installed as the global `tracing`
+/// subscriber before and a [`spawn_peer_monitor`] of `peers` (once a second) after.
+///
+/// # Errors
+///
+/// A message if a subscriber is installed already, or from [`start`].
+pub fn start_measured(
+    name: &'static str,
+    settings: &ProcessSettings,
+    metrics: &[Metric],
+    peers: &'static [&'static str],
+) -> Result<Measured, String> {
+    let histograms = Arc::new(Histograms::new(metrics));
+    latency::install_global(Arc::clone(&histograms)).map_err(|e| e.to_string())?;
+    let node = start(name, settings)?;
+    let monitor = spawn_peer_monitor(name, settings, peers, core::time::Duration::from_secs(1));
+    Ok(Measured {
+        node,
+        histograms,
+        monitor,
+    })
+}
+
+impl Measured {
+    /// Stops the peer monitor, writes the latency report (with `extra`) to `dir` and prints
+    /// its table and where it went ([`finish::write_report`]).
+    ///
+    /// # Errors
+    ///
+    /// The report could not be written.
+    pub fn write_report(
+        &mut self,
+        name: &str,
+        dir: &Path,
+        extra: serde_json::Value,
+    ) -> Result<(), String> {
+        let path = finish::write_report(name, &self.histograms, dir, self.monitor.take(), extra)?;
+        eprintln!("{name}: report written to {}", path.display());
+        Ok(())
+    }
 }

@@ -12,7 +12,6 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use clap::Parser;
-use latency::Histograms;
 use model::scenario::Scenario;
 use model::track::Track;
 use model::{TireSets, VehicleConfig};
@@ -150,11 +149,7 @@ fn run(args: Args) -> Result<bool, String> {
         BUILTIN,
     )
     .map_err(|e| e.to_string())?;
-    let mut common = Common {
-        services: file.services,
-        process: file.process,
-    };
-    common.apply_args(&args.common, &file_name)?;
+    let common = Common::from_tables(file.services, file.process, &args.common, &file_name)?;
     let t = file.plant;
     let laps = args.laps.unwrap_or(t.laps);
     let max_time_s = args.max_time_s.unwrap_or(t.max_time_s);
@@ -198,15 +193,13 @@ fn run(args: Args) -> Result<bool, String> {
         rt_process::startup::print_checked(NAME, &file_name, &common);
         return Ok(true);
     }
-    let hist = Arc::new(Histograms::new(METRICS));
-    latency::install_global(Arc::clone(&hist)).map_err(|e| e.to_string())?;
-    let node = rt_process::startup::start(NAME, &common.process)?;
-    let monitor = rt_process::startup::spawn_peer_monitor(
+    let mut started = rt_process::startup::start_measured(
         NAME,
         &common.process,
+        METRICS,
         &["estimator_bridge", "actuator_bridge"],
-        core::time::Duration::from_secs(1),
-    );
+    )?;
+    let hist = Arc::clone(&started.histograms);
     let run = PlantRun {
         laps,
         max_time_s,
@@ -215,7 +208,7 @@ fn run(args: Args) -> Result<bool, String> {
         command_timeout_ns: t.command_timeout_ms * 1_000_000,
     };
     let mut process = PlantProcess::new(
-        &node,
+        &started.node,
         &common.services,
         plant,
         Ins::new(InsNoise::default(), t.seed),
@@ -289,14 +282,10 @@ fn run(args: Args) -> Result<bool, String> {
         },
         "failure": failure.map(|e| e.to_string()),
     });
-    let path =
-        rt_process::finish::write_report(NAME, &hist, &common.process.report_dir, monitor, extra)?;
+    started.write_report(NAME, &common.process.report_dir, extra)?;
     eprintln!(
-        "{NAME}: {:?} after {:.2} s, laps {:?}; report written to {}",
-        outcome.outcome,
-        outcome.time_s,
-        outcome.lap_times_s,
-        path.display()
+        "{NAME}: {:?} after {:.2} s, laps {:?}",
+        outcome.outcome, outcome.time_s, outcome.lap_times_s
     );
     if let Some(e) = failure {
         return Err(e.to_string());
