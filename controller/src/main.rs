@@ -233,10 +233,7 @@ fn run(args: Args) -> Result<(), String> {
     )
     .map_err(|e| e.to_string())?;
     if let Some(f) = faults {
-        if let Some(line) = f.injecting_line(NAME) {
-            eprintln!("{line}");
-        }
-        process = process.with_faults(f.injector);
+        process = process.with_faults(f.announced(NAME));
     }
     eprintln!(
         "{NAME}: {kind} at {rate} Hz ({}, tick budget {budget_ms} ms), waiting for states on {}",

@@ -149,10 +149,7 @@ fn run(args: Args) -> Result<(), String> {
     )
     .map_err(|e| e.to_string())?;
     if let Some(f) = faults {
-        if let Some(line) = f.injecting_line(NAME) {
-            eprintln!("{line}");
-        }
-        process = process.with_faults(f.injector);
+        process = process.with_faults(f.announced(NAME));
     }
     eprintln!("{NAME}: waiting for INS samples on {}", common.services.ins);
 

@@ -166,6 +166,15 @@ impl ProcessFaults {
         )
     }
 
+    /// The injector, for process `name` to inject from now on; prints
+    /// [`ProcessFaults::injecting_line`] to stderr when there is one.
+    pub fn announced(self, name: &str) -> Injector {
+        if let Some(line) = self.injecting_line(name) {
+            eprintln!("{line}");
+        }
+        self.injector
+    }
+
     /// The start-up line for process `name` when the plan holds faults for it.
     pub fn injecting_line(&self, name: &str) -> Option<String> {
         self.injector.is_active().then(|| {
