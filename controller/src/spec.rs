@@ -145,10 +145,10 @@ pub const RISK_AVERSE_ITERATIONS_PER_TICK: usize = 3;
 /// real-time iteration takes one QP step per tick and moves on, so digits below the
 /// linearization's own error buy nothing: on the nominal lap `1e-7` takes 0.5 fewer
 /// interior-point iterations per QP (mean 5.9 → 5.4), the steps stay within 1e-3 (relative)
-/// of an exact solve, and 48 races end as before (docs/mpc.md, "The nominal MPC's QP
-/// tolerance"). The risk-averse MPC would save 0.7 of 9.6 iterations, and its closed loop
-/// reacts to any solver change (docs/mpc.md, "Warm start of the condensed IPM"), so it keeps
-/// the default.
+/// of an exact solve, and 48 races end as before (docs/mpc-log.md, "The nominal MPC's QP
+/// tolerance"). The risk-averse MPC keeps the default: on its replayed lap `1e-7` saves 1.3 of
+/// 10.2 iterations per QP, but leaves more ticks without a fresh plan and the tick's p99 no
+/// shorter (docs/mpc-log.md, "Where the risk-averse tail comes from", "Tried and not kept").
 pub const NOMINAL_QP_TOLERANCE: f64 = 1e-7;
 
 /// Longest tick budget that configuration may ask for [ms]: a longer one is a typo.

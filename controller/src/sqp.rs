@@ -54,7 +54,7 @@ pub struct SqpSettings {
     /// ([`QpBackend::solve_on`]): 1 (default) runs everything on the calling thread; 2 starts
     /// one persistent helper ([`crate::worker`]) in [`Sqp::new`] that takes half of the
     /// particles and half of each Gram update's output columns, with bit-identical results.
-    /// Two pay only when the helper has a core of its own (docs/mpc.md, "One thread or two").
+    /// Two pay only when the helper has a core of its own (docs/mpc-log.md, "One thread or two").
     pub threads: usize,
 }
 

@@ -533,7 +533,7 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
     let elastic = ws.layout.y_lo;
     // The two rules below are the nominal QP's (M = 0). The risk-averse QPs keep the margins
     // `s = max(h, floor)`: with the rules their closed loop changed, one wet demo run of three
-    // spinning in turn 2 (docs/mpc.md, "Warm start of the condensed IPM").
+    // spinning in turn 2 (docs/mpc-log.md, "Warm start of the condensed IPM").
     let nominal = ws.layout.m == 0;
     for s in 0..ws.layout.sides {
         let on = ws.on[s];

@@ -77,7 +77,7 @@ pub struct CondensedIpmSettings {
     /// factorization; kept only while it lengthens the step).
     pub centrality_correctors: u32,
     /// The same for the nominal QP (M = 0), whose factorization is cheap: there a corrector
-    /// costs about what the iteration it saves does (docs/mpc.md, "Warm start of the
+    /// costs about what the iteration it saves does (docs/mpc-log.md, "Warm start of the
     /// condensed IPM").
     pub centrality_correctors_nominal: u32,
     /// Most iterative-refinement steps of an iteration's final direction when the weights are
