@@ -363,6 +363,9 @@ pub fn sweep_samples(args: &Args) -> anyhow::Result<Vec<Report>> {
         kind == ControllerKind::RiskAverse,
         "--samples-sweep needs --controller risk-averse"
     );
+    let [backend] = args.backend.as_slice() else {
+        anyhow::bail!("--samples-sweep takes one --backend");
+    };
     let mut out = Vec::new();
     for &m in &args.samples_sweep {
         anyhow::ensure!(
@@ -371,9 +374,6 @@ pub fn sweep_samples(args: &Args) -> anyhow::Result<Vec<Report>> {
             model::MAX_MPC_SAMPLES
         );
         eprintln!("M = {m} ...");
-        let [backend] = args.backend.as_slice() else {
-            anyhow::bail!("--samples-sweep takes one --backend");
-        };
         out.push(measure(&args.shadow_point(backend.clone(), Some(m)))?);
     }
     Ok(out)
