@@ -20,6 +20,8 @@
 
 use model::{NU, NX};
 
+use aligned_vec::AVec;
+
 use super::kernels::{self, gemm_nt, gram_lower};
 use super::workspace::IpmWorkspace;
 use crate::dense::{self, mul};
@@ -203,7 +205,7 @@ fn nominal_chain(
         }
     }
     if l.m == 0 {
-        let mut h = std::mem::take(&mut ws.h);
+        let mut h = std::mem::replace(&mut ws.h, AVec::new(0));
         nominal_hessian_backward(ws, qp, &mut h);
         ws.h = h;
     } else {

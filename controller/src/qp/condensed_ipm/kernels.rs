@@ -13,7 +13,11 @@
 //! # Instruction sets
 //! The tile loops are written once, generic over how a multiply–add is done, and compiled
 //! twice: portable (`a·b + c`, SSE2 on x86-64) and, on x86-64 CPUs that have them, with AVX2
-//! and FMA enabled (`mul_add`, four lanes). [`Isa::detect`] picks one at setup.
+//! and FMA enabled (`mul_add`, four lanes). [`Isa::detect`] picks one at setup. With
+//! AVX-512 the products' tiles are `MR_WIDE × NR_WIDE` (16 × 8) away from the diagonal,
+//! written with intrinsics (the compiler spills the generic tile's sixteen accumulators);
+//! they give the same bits as `MR`-row tiles. The workspace's matrices sit on cache lines
+//! (`workspace::Matrix`), so that no tile's load straddles two.
 
 use std::ops::Range;
 
@@ -25,6 +29,10 @@ pub const MR: usize = 8;
 pub const NR: usize = 4;
 /// Columns of an AVX-512 output tile.
 pub const NR_WIDE: usize = 8;
+/// Rows of an AVX-512 product tile away from the diagonal: `MR_WIDE × NR_WIDE` is sixteen
+/// accumulators in 512-bit registers, enough to hide the multiply–add's latency, where the
+/// `MR × NR_WIDE` tile's eight are not.
+pub const MR_WIDE: usize = 16;
 
 /// Instruction set of the kernels, chosen once by [`Isa::detect`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -33,8 +41,9 @@ pub enum Isa {
     Portable,
     /// x86-64 AVX2 + FMA (only ever detected on x86-64).
     Avx2Fma,
-    /// x86-64 AVX-512F: the products use `8 × 8` tiles in eight 512-bit registers; the other
-    /// kernels run as with [`Isa::Avx2Fma`].
+    /// x86-64 AVX-512F: the products use `16 × 8` tiles in sixteen 512-bit registers (`8 × 8`
+    /// on the Gram's diagonal blocks and in the last rows); the other kernels run as with
+    /// [`Isa::Avx2Fma`].
     Avx512,
 }
 
@@ -78,6 +87,27 @@ pub const fn round_up(n: usize, m: usize) -> usize {
 /// How a multiply–add is computed.
 trait Madd {
     fn madd(a: f64, b: f64, c: f64) -> f64;
+
+    /// [`tile`] with [`MR_WIDE`] × [`NR_WIDE`] outputs. The compiler does not keep sixteen
+    /// accumulator registers of the generic tile in registers, so [`Fused512`] writes it out.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn wide_tile<const WEIGHTED: bool>(
+        a: &[f64],
+        lda: usize,
+        ai: usize,
+        b: &[f64],
+        ldb: usize,
+        bi: usize,
+        w: &[f64],
+        r0: usize,
+        r1: usize,
+    ) -> Tile<MR_WIDE, NR_WIDE>
+    where
+        Self: Sized,
+    {
+        tile::<Self, WEIGHTED, MR_WIDE, NR_WIDE>(a, lda, ai, b, ldb, bi, w, r0, r1)
+    }
 }
 
 /// `a·b + c` with two roundings: fast everywhere.
@@ -102,12 +132,41 @@ impl Madd for Fused {
     }
 }
 
-type Tile<const N: usize> = [[f64; MR]; N];
+/// [`Fused`] in code compiled with AVX-512F, with the wide tile in 512-bit registers.
+#[cfg(target_arch = "x86_64")]
+struct Fused512;
 
-/// `Σ_{r ∈ r0..r1} (w_r·A[ai.., r]) ⊗ B[bi.., r]` as an `MR × NR` tile (`w_r = 1` unless
+#[cfg(target_arch = "x86_64")]
+impl Madd for Fused512 {
+    #[inline(always)]
+    fn madd(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+
+    #[inline(always)]
+    fn wide_tile<const WEIGHTED: bool>(
+        a: &[f64],
+        lda: usize,
+        ai: usize,
+        b: &[f64],
+        ldb: usize,
+        bi: usize,
+        w: &[f64],
+        r0: usize,
+        r1: usize,
+    ) -> Tile<MR_WIDE, NR_WIDE> {
+        // SAFETY: `Fused512` is only used by the `avx512` kernels, which run only after
+        // AVX-512F was detected.
+        unsafe { avx512::wide_tile::<WEIGHTED>(a, lda, ai, b, ldb, bi, w, r0, r1) }
+    }
+}
+
+type Tile<const R: usize, const N: usize> = [[f64; R]; N];
+
+/// `Σ_{r ∈ r0..r1} (w_r·A[ai.., r]) ⊗ B[bi.., r]` as an `R × N` tile (`w_r = 1` unless
 /// `WEIGHTED`). `A`, `B` column-major with leading dimensions `lda`, `ldb`.
 #[inline(always)]
-fn tile<F: Madd, const WEIGHTED: bool, const N: usize>(
+fn tile<F: Madd, const WEIGHTED: bool, const R: usize, const N: usize>(
     a: &[f64],
     lda: usize,
     ai: usize,
@@ -117,14 +176,14 @@ fn tile<F: Madd, const WEIGHTED: bool, const N: usize>(
     w: &[f64],
     r0: usize,
     r1: usize,
-) -> Tile<N> {
-    let mut acc = [[0.0; MR]; N];
+) -> Tile<R, N> {
+    let mut acc = [[0.0; R]; N];
     if r1 <= r0 {
         return acc;
     }
     // Bounds once per tile, not per product: the inner loop is the hot spot of the solver.
     assert!(
-        (r1 - 1) * lda + ai + MR <= a.len()
+        (r1 - 1) * lda + ai + R <= a.len()
             && (r1 - 1) * ldb + bi + N <= b.len()
             && (!WEIGHTED || r1 <= w.len()),
         "tile outside its buffers"
@@ -135,7 +194,7 @@ fn tile<F: Madd, const WEIGHTED: bool, const N: usize>(
         // arrays have the alignment of `f64`.
         let (ar, br) = unsafe {
             (
-                &*(pa.add(r * lda + ai) as *const [f64; MR]),
+                &*(pa.add(r * lda + ai) as *const [f64; R]),
                 &*(pb.add(r * ldb + bi) as *const [f64; N]),
             )
         };
@@ -148,7 +207,7 @@ fn tile<F: Madd, const WEIGHTED: bool, const N: usize>(
         }
         for j in 0..N {
             let bj = br[j];
-            for i in 0..MR {
+            for i in 0..R {
                 acc[j][i] = F::madd(av[i], bj, acc[j][i]);
             }
         }
@@ -158,17 +217,17 @@ fn tile<F: Madd, const WEIGHTED: bool, const N: usize>(
 
 /// `C[ci.., cj..] (+)= alpha · tile`.
 #[inline(always)]
-fn store<const N: usize>(
+fn store<const R: usize, const N: usize>(
     c: &mut [f64],
     ldc: usize,
     ci: usize,
     cj: usize,
-    t: &Tile<N>,
+    t: &Tile<R, N>,
     alpha: f64,
     accumulate: bool,
 ) {
     for (j, tj) in t.iter().enumerate() {
-        let col = &mut c[(cj + j) * ldc + ci..][..MR];
+        let col = &mut c[(cj + j) * ldc + ci..][..R];
         for (ce, &v) in col.iter_mut().zip(tj) {
             *ce = if accumulate {
                 *ce + alpha * v
@@ -179,8 +238,21 @@ fn store<const N: usize>(
     }
 }
 
+/// `rows` (a multiple of [`MR`]) in blocks of `RB` rows, the last one or ones of `MR`.
 #[inline(always)]
-fn gemm_nt_impl<F: Madd, const N: usize>(
+fn row_blocks<const RB: usize>(rows: usize) -> impl Iterator<Item = (usize, usize)> {
+    let wide = if RB > MR { rows / RB * RB } else { 0 };
+    (0..wide)
+        .step_by(RB)
+        .map(|ci| (ci, RB))
+        .chain((wide..rows).step_by(MR).map(|ci| (ci, MR)))
+}
+
+/// The products' tiles have `RB` rows (a multiple of [`MR`]; [`MR`] rows at the end of a
+/// matrix whose rows are not a multiple of `RB`) and `N` columns. Every entry of the result is
+/// the same sum, in the same order, whatever `RB`.
+#[inline(always)]
+fn gemm_nt_impl<F: Madd, const RB: usize, const N: usize>(
     c: &mut [f64],
     ldc: usize,
     rows: usize,
@@ -194,9 +266,17 @@ fn gemm_nt_impl<F: Madd, const N: usize>(
     accumulate: bool,
 ) {
     for cj in (0..cols).step_by(N) {
-        for ci in (0..rows).step_by(MR) {
-            let t = tile::<F, false, N>(a, lda, ci, b, ldb, cj, &[], 0, depth);
-            store(c, ldc, ci, cj, &t, alpha, accumulate);
+        for (ci, h) in row_blocks::<RB>(rows) {
+            if h == MR_WIDE && N == NR_WIDE {
+                let t = F::wide_tile::<false>(a, lda, ci, b, ldb, cj, &[], 0, depth);
+                store(c, ldc, ci, cj, &t, alpha, accumulate);
+            } else if h == RB {
+                let t = tile::<F, false, RB, N>(a, lda, ci, b, ldb, cj, &[], 0, depth);
+                store(c, ldc, ci, cj, &t, alpha, accumulate);
+            } else {
+                let t = tile::<F, false, MR, N>(a, lda, ci, b, ldb, cj, &[], 0, depth);
+                store(c, ldc, ci, cj, &t, alpha, accumulate);
+            }
         }
     }
 }
@@ -244,8 +324,15 @@ const KC: usize = 256;
 /// `c` holding those columns only (column `cols.start` first). Each tile is accumulated over
 /// the same passes in the same order whatever the range, so splitting the columns between
 /// calls changes no bit of the result.
+///
+/// Below the diagonal the tiles have `RB` rows, which read up to `RB` rows of the
+/// staircase's zero part (it must hold zeros, as the padding does): the terms they add are
+/// exact zeros, so every entry is the sum of [`MR`]-row tiles, bit for bit. The `RB × RB`
+/// diagonal blocks keep [`MR`]-row tiles, so that no entry above an `MR × MR` diagonal block
+/// is written.
 #[inline(always)]
-fn gram_lower_impl<F: Madd, const N: usize>(
+#[allow(clippy::too_many_arguments)]
+fn gram_lower_impl<F: Madd, const RB: usize, const N: usize>(
     c: &mut [f64],
     ldc: usize,
     rows: usize,
@@ -258,14 +345,32 @@ fn gram_lower_impl<F: Madd, const N: usize>(
     let end = shape.cols();
     for k0 in (0..end).step_by(KC) {
         let k1 = (k0 + KC).min(end);
-        for ci in (0..rows).step_by(MR) {
-            let r0 = shape.first_col(ci).max(k0);
-            if r0 >= k1 {
-                continue;
+        for (ci, h) in row_blocks::<RB>(rows) {
+            if h == RB {
+                let r0 = shape.first_col(ci).max(k0);
+                if r0 < k1 {
+                    for cj in (cols.start..ci.min(cols.end)).step_by(N) {
+                        if RB == MR_WIDE && N == NR_WIDE {
+                            let t = F::wide_tile::<true>(a, lda, ci, a, lda, cj, w, r0, k1);
+                            store(c, ldc, ci, cj - cols.start, &t, 1.0, true);
+                        } else {
+                            let t = tile::<F, true, RB, N>(a, lda, ci, a, lda, cj, w, r0, k1);
+                            store(c, ldc, ci, cj - cols.start, &t, 1.0, true);
+                        }
+                    }
+                }
             }
-            for cj in (cols.start..(ci + MR).min(cols.end)).step_by(N) {
-                let t = tile::<F, true, N>(a, lda, ci, a, lda, cj, w, r0, k1);
-                store(c, ldc, ci, cj - cols.start, &t, 1.0, true);
+            // the diagonal block (all of a block of `MR` rows) by `MR`-row tiles
+            let first = if h == RB { ci } else { 0 };
+            for cm in (ci..ci + h).step_by(MR) {
+                let r0 = shape.first_col(cm).max(k0);
+                if r0 >= k1 {
+                    continue;
+                }
+                for cj in (first.max(cols.start)..(cm + MR).min(cols.end)).step_by(N) {
+                    let t = tile::<F, true, MR, N>(a, lda, cm, a, lda, cj, w, r0, k1);
+                    store(c, ldc, cm, cj - cols.start, &t, 1.0, true);
+                }
             }
         }
     }
@@ -318,7 +423,7 @@ pub fn gemm_nt(
             // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
             unsafe { avx512::gemm_nt(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate) }
         }
-        _ => gemm_nt_impl::<Unfused, NR>(
+        _ => gemm_nt_impl::<Unfused, MR, NR>(
             c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate,
         ),
     }
@@ -385,20 +490,20 @@ fn gram_lower_cols(
             // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
             unsafe { avx512::gram_lower(c, ldc, rows, a, lda, w, shape, cols) }
         }
-        _ => gram_lower_impl::<Unfused, NR>(c, ldc, rows, a, lda, w, shape, cols),
+        _ => gram_lower_impl::<Unfused, MR, NR>(c, ldc, rows, a, lda, w, shape, cols),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{
-        Fused, NR, Range, Staircase, axpy_impl, axpys_impl, cholesky_impl, cholesky_solve_impl,
+        Fused, MR, NR, Range, Staircase, axpy_impl, axpys_impl, cholesky_impl, cholesky_solve_impl,
         dot_impl, dots_impl, gemm_nt_impl, gemv_impl, gram_lower_impl,
     };
 
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn cholesky_in_place(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
-        cholesky_impl::<Fused, NR>(k, ld, n)
+        cholesky_impl::<Fused, MR, NR>(k, ld, n)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -461,7 +566,7 @@ mod avx2 {
         alpha: f64,
         accumulate: bool,
     ) {
-        gemm_nt_impl::<Fused, NR>(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate);
+        gemm_nt_impl::<Fused, MR, NR>(c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate);
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -476,17 +581,81 @@ mod avx2 {
         shape: Staircase,
         cols: Range<usize>,
     ) {
-        gram_lower_impl::<Fused, NR>(c, ldc, rows, a, lda, w, shape, cols);
+        gram_lower_impl::<Fused, MR, NR>(c, ldc, rows, a, lda, w, shape, cols);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use super::{Fused, NR_WIDE, Range, Staircase, cholesky_impl, gemm_nt_impl, gram_lower_impl};
+    use std::arch::x86_64::{
+        __m512d, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_mul_pd, _mm512_set1_pd,
+        _mm512_setzero_pd, _mm512_storeu_pd,
+    };
+
+    use super::{
+        Fused512 as Fused, MR_WIDE, NR_WIDE, Range, Staircase, Tile, cholesky_impl, gemm_nt_impl,
+        gram_lower_impl,
+    };
+
+    /// [`super::tile`] with `MR_WIDE × NR_WIDE` outputs in sixteen 512-bit accumulators: the
+    /// same roundings (`w_r·a` rounded, then fused multiply–adds in the order of `r`), so the
+    /// same bits.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn wide_tile<const WEIGHTED: bool>(
+        a: &[f64],
+        lda: usize,
+        ai: usize,
+        b: &[f64],
+        ldb: usize,
+        bi: usize,
+        w: &[f64],
+        r0: usize,
+        r1: usize,
+    ) -> Tile<MR_WIDE, NR_WIDE> {
+        let mut lo: [__m512d; NR_WIDE] = [_mm512_setzero_pd(); NR_WIDE];
+        let mut hi: [__m512d; NR_WIDE] = [_mm512_setzero_pd(); NR_WIDE];
+        if r1 > r0 {
+            assert!(
+                (r1 - 1) * lda + ai + MR_WIDE <= a.len()
+                    && (r1 - 1) * ldb + bi + NR_WIDE <= b.len()
+                    && (!WEIGHTED || r1 <= w.len()),
+                "tile outside its buffers"
+            );
+            let (pa, pb) = (a.as_ptr(), b.as_ptr());
+            for r in r0..r1 {
+                // SAFETY: `r < r1`, so every read lies inside the buffers (asserted above).
+                unsafe {
+                    let ar = pa.add(r * lda + ai);
+                    let (mut a0, mut a1) = (_mm512_loadu_pd(ar), _mm512_loadu_pd(ar.add(8)));
+                    if WEIGHTED {
+                        let wr = _mm512_set1_pd(*w.get_unchecked(r));
+                        a0 = _mm512_mul_pd(a0, wr);
+                        a1 = _mm512_mul_pd(a1, wr);
+                    }
+                    let br = pb.add(r * ldb + bi);
+                    for j in 0..NR_WIDE {
+                        let bj = _mm512_set1_pd(*br.add(j));
+                        lo[j] = _mm512_fmadd_pd(a0, bj, lo[j]);
+                        hi[j] = _mm512_fmadd_pd(a1, bj, hi[j]);
+                    }
+                }
+            }
+        }
+        let mut t = [[0.0; MR_WIDE]; NR_WIDE];
+        for (tj, (l, h)) in t.iter_mut().zip(lo.iter().zip(&hi)) {
+            // SAFETY: `tj` holds `MR_WIDE = 16` doubles.
+            unsafe {
+                _mm512_storeu_pd(tj.as_mut_ptr(), *l);
+                _mm512_storeu_pd(tj.as_mut_ptr().add(8), *h);
+            }
+        }
+        t
+    }
 
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) fn cholesky_in_place(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
-        cholesky_impl::<Fused, NR_WIDE>(k, ld, n)
+        cholesky_impl::<Fused, MR_WIDE, NR_WIDE>(k, ld, n)
     }
 
     #[target_feature(enable = "avx512f,avx2,fma")]
@@ -503,7 +672,7 @@ mod avx512 {
         alpha: f64,
         accumulate: bool,
     ) {
-        gemm_nt_impl::<Fused, NR_WIDE>(
+        gemm_nt_impl::<Fused, MR_WIDE, NR_WIDE>(
             c, ldc, rows, cols, a, lda, b, ldb, depth, alpha, accumulate,
         );
     }
@@ -520,7 +689,7 @@ mod avx512 {
         shape: Staircase,
         cols: Range<usize>,
     ) {
-        gram_lower_impl::<Fused, NR_WIDE>(c, ldc, rows, a, lda, w, shape, cols);
+        gram_lower_impl::<Fused, MR_WIDE, NR_WIDE>(c, ldc, rows, a, lda, w, shape, cols);
     }
 }
 
@@ -543,12 +712,16 @@ pub fn cholesky_in_place(isa: Isa, k: &mut [f64], ld: usize, n: usize) -> Result
             // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
             unsafe { avx512::cholesky_in_place(k, ld, n) }
         }
-        _ => cholesky_impl::<Unfused, NR>(k, ld, n),
+        _ => cholesky_impl::<Unfused, MR, NR>(k, ld, n),
     }
 }
 
 #[inline(always)]
-fn cholesky_impl<F: Madd, const N: usize>(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
+fn cholesky_impl<F: Madd, const RB: usize, const N: usize>(
+    k: &mut [f64],
+    ld: usize,
+    n: usize,
+) -> Result<(), usize> {
     let nb = N;
     for j0 in (0..n).step_by(nb) {
         if j0 > 0 {
@@ -557,7 +730,7 @@ fn cholesky_impl<F: Madd, const N: usize>(k: &mut [f64], ld: usize, n: usize) ->
             let (left, right) = k.split_at_mut(j0 * ld);
             let top = j0 / MR * MR;
             let rows = round_up(n, MR) - top;
-            gemm_nt_impl::<F, N>(
+            gemm_nt_impl::<F, RB, N>(
                 &mut right[top..],
                 ld,
                 rows,
@@ -1074,6 +1247,87 @@ mod tests {
         }
     }
 
+    /// The AVX-512 kernels' wide tiles below the diagonal give the bits of `MR`-row tiles:
+    /// the Gram on the IPM's staircase, and the products, with rows that are and are not a
+    /// multiple of `MR_WIDE`.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn wide_tiles_give_the_narrow_tiles_bits() {
+        if !Isa::Avx512.available() {
+            return;
+        }
+        let mut s = 5;
+        for (shape, full) in [
+            (
+                Staircase {
+                    per_step: 11,
+                    rows_per_step: 3,
+                    steps: 32,
+                    tail: 10,
+                },
+                97,
+            ),
+            (
+                Staircase {
+                    per_step: 8,
+                    rows_per_step: 3,
+                    steps: 11,
+                    tail: 0,
+                },
+                33,
+            ),
+        ] {
+            let ld = round_up(full, MR);
+            let mut a = vec![0.0; ld * shape.cols()];
+            for c in 0..shape.cols() {
+                for i in 0..shape.len(c, full) {
+                    a[c * ld + i] = lcg(&mut s);
+                }
+            }
+            let w: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s) + 0.6).collect();
+            let start: Vec<f64> = (0..ld * ld).map(|_| lcg(&mut s)).collect();
+            let (mut wide, mut narrow) = (start.clone(), start.clone());
+            gram_lower_impl::<Fused512, MR_WIDE, NR_WIDE>(
+                &mut wide,
+                ld,
+                ld,
+                &a,
+                ld,
+                &w,
+                shape,
+                0..ld,
+            );
+            gram_lower_impl::<Fused, MR, NR_WIDE>(&mut narrow, ld, ld, &a, ld, &w, shape, 0..ld);
+            assert_eq!(wide, narrow, "Gram of {full} rows");
+            // no entry above the `MR × MR` diagonal blocks is written
+            for j in 0..ld {
+                for i in 0..(j / MR * MR) {
+                    assert_eq!(wide[i + j * ld], start[i + j * ld], "({i}, {j}) written");
+                }
+            }
+            let depth = shape.cols();
+            let b: Vec<f64> = (0..NR_WIDE * 2 * depth).map(|_| lcg(&mut s)).collect();
+            let (mut wide, mut narrow) = (start.clone(), start.clone());
+            gemm_nt_impl::<Fused512, MR_WIDE, NR_WIDE>(
+                &mut wide, ld, ld, 16, &a, ld, &b, 16, depth, -0.5, true,
+            );
+            gemm_nt_impl::<Fused, MR, NR_WIDE>(
+                &mut narrow,
+                ld,
+                ld,
+                16,
+                &a,
+                ld,
+                &b,
+                16,
+                depth,
+                -0.5,
+                true,
+            );
+            assert_eq!(wide, narrow, "product of {full} rows");
+        }
+    }
+
     #[test]
     fn staircase_gram_matches_naive() {
         let mut s = 2;
@@ -1158,8 +1412,73 @@ mod tests {
 mod bench {
     use super::*;
 
-    /// Throughput of the Gram kernel on the M = 100, N = 32 shape (`cargo test --release --lib
-    /// gram_throughput -- --ignored --nocapture`).
+    /// The core's multiply–add peak, against which the kernels' and the QP's flop rates are
+    /// read (`cargo test --release -p controller --lib fma_peak -- --ignored --nocapture`):
+    /// twelve independent chains of vector FMAs, more than the latency times the ports.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    #[ignore]
+    fn fma_peak() {
+        use std::arch::x86_64::*;
+
+        #[target_feature(enable = "avx512f")]
+        fn chains512(n: usize) -> f64 {
+            let mut acc = [_mm512_set1_pd(1.0); 12];
+            let (b, c) = (_mm512_set1_pd(0.999_999), _mm512_set1_pd(1e-7));
+            for _ in 0..n {
+                for a in &mut acc {
+                    *a = _mm512_fmadd_pd(*a, b, c);
+                }
+            }
+            acc.iter().map(|a| _mm512_reduce_add_pd(*a)).sum()
+        }
+        #[target_feature(enable = "avx2,fma")]
+        fn chains256(n: usize) -> f64 {
+            let mut acc = [_mm256_set1_pd(1.0); 12];
+            let (b, c) = (_mm256_set1_pd(0.999_999), _mm256_set1_pd(1e-7));
+            for _ in 0..n {
+                for a in &mut acc {
+                    *a = _mm256_fmadd_pd(*a, b, c);
+                }
+            }
+            let mut out = [0.0; 4];
+            let mut sum = 0.0;
+            for a in acc {
+                // SAFETY: `out` holds four doubles.
+                unsafe { _mm256_storeu_pd(out.as_mut_ptr(), a) };
+                sum += out.iter().sum::<f64>();
+            }
+            sum
+        }
+        let n = 50_000_000;
+        for round in 0..3 {
+            let mut line = format!("round {round}:");
+            if Isa::Avx2Fma.available() {
+                let t = std::time::Instant::now();
+                // SAFETY: AVX2 and FMA were detected.
+                let s = unsafe { chains256(n) };
+                let fl = (n * 12 * 4 * 2) as f64;
+                line += &format!(" AVX2 {:.1} GFLOP/s", fl / t.elapsed().as_secs_f64() * 1e-9);
+                assert!(s.is_finite());
+            }
+            if Isa::Avx512.available() {
+                let t = std::time::Instant::now();
+                // SAFETY: AVX-512F was detected.
+                let s = unsafe { chains512(n) };
+                let fl = (n * 12 * 8 * 2) as f64;
+                line += &format!(
+                    ", AVX-512 {:.1} GFLOP/s",
+                    fl / t.elapsed().as_secs_f64() * 1e-9
+                );
+                assert!(s.is_finite());
+            }
+            println!("{line}");
+        }
+    }
+
+    /// Throughput of the Gram kernel on the M = 100, N = 32 shape, and on the M = 10 and chain
+    /// shapes, of the Cholesky factor and the row passes (`cargo test --release -p controller
+    /// --lib gram_throughput -- --ignored --nocapture`; read against `fma_peak`).
     #[test]
     #[ignore]
     fn gram_throughput() {
@@ -1171,12 +1490,20 @@ mod bench {
         };
         let full = 97;
         let ld = round_up(full, MR);
-        let mut a = vec![0.0; ld * shape.cols()];
+        // `a` on a cache line, as the workspace's matrices are, and a copy 16 bytes off one
+        let mut buf = vec![0.0; ld * shape.cols() + 16];
+        let base = buf.as_ptr().align_offset(64);
         for c in 0..shape.cols() {
             for i in 0..shape.len(c, full) {
-                a[c * ld + i] = ((c * 7 + i * 3) % 11) as f64 * 0.1;
+                buf[base + c * ld + i] = ((c * 7 + i * 3) % 11) as f64 * 0.1;
             }
         }
+        buf.copy_within(base..base + ld * shape.cols(), base + 2);
+        buf[base..base + 2].fill(0.0);
+        let mut a = buf.clone();
+        a.copy_within(base + 2..base + 2 + ld * shape.cols(), base);
+        let a = &a[base..base + ld * shape.cols()];
+        let off = &buf[base + 2..base + 2 + ld * shape.cols()];
         let w = vec![0.5; shape.cols()];
         let mut k = vec![0.0; ld * ld];
         let mut fl = 0.0;
@@ -1192,13 +1519,20 @@ mod bench {
             let reps = 200;
             let t = std::time::Instant::now();
             for _ in 0..reps {
-                gram_lower(None, isa, &mut k, ld, full, &a, ld, &w, shape);
+                gram_lower(None, isa, &mut k, ld, full, a, ld, &w, shape);
             }
             let dt = t.elapsed().as_secs_f64() / reps as f64;
+            let t = std::time::Instant::now();
+            for _ in 0..reps {
+                gram_lower(None, isa, &mut k, ld, full, off, ld, &w, shape);
+            }
+            let dt_off = t.elapsed().as_secs_f64() / reps as f64;
             println!(
-                "{isa:?}: {:.3} ms per Gram, {:.1} GFLOP/s (useful)",
+                "{isa:?}: {:.3} ms per Gram, {:.1} GFLOP/s (useful); 16 bytes off a cache \
+                 line {:.3} ms",
                 dt * 1e3,
-                fl / dt * 1e-9
+                fl / dt * 1e-9,
+                dt_off * 1e3,
             );
             let worker = crate::worker::Worker::start().unwrap();
             for (label, shape, rows) in [
@@ -1224,23 +1558,30 @@ mod bench {
             ] {
                 let t = std::time::Instant::now();
                 for _ in 0..reps {
-                    gram_lower(None, isa, &mut k, ld, rows, &a, ld, &w, shape);
+                    gram_lower(None, isa, &mut k, ld, rows, a, ld, &w, shape);
                 }
                 let one = t.elapsed().as_secs_f64() / reps as f64;
                 let t = std::time::Instant::now();
                 for _ in 0..reps {
-                    gram_lower(Some(&worker), isa, &mut k, ld, rows, &a, ld, &w, shape);
+                    gram_lower(Some(&worker), isa, &mut k, ld, rows, a, ld, &w, shape);
                 }
                 let two = t.elapsed().as_secs_f64() / reps as f64;
+                let fl: f64 = (0..shape.cols())
+                    .map(|c| {
+                        let l = shape.len(c, rows) as f64;
+                        l * (l + 1.0)
+                    })
+                    .sum();
                 println!(
-                    "  {label}: one thread {:.1} µs, two {:.1} µs",
+                    "  {label}: one thread {:.1} µs ({:.1} GFLOP/s useful), two {:.1} µs",
                     one * 1e6,
+                    fl / one * 1e-9,
                     two * 1e6
                 );
                 let split = gram_split(rows, shape);
                 let t = std::time::Instant::now();
                 for _ in 0..reps {
-                    gram_lower_cols(isa, &mut k, ld, rows, &a, ld, &w, shape, 0..split);
+                    gram_lower_cols(isa, &mut k, ld, rows, a, ld, &w, shape, 0..split);
                 }
                 let left = t.elapsed().as_secs_f64() / reps as f64;
                 let t = std::time::Instant::now();
@@ -1250,7 +1591,7 @@ mod bench {
                         &mut k,
                         ld,
                         rows,
-                        &a,
+                        a,
                         ld,
                         &w,
                         shape,
@@ -1272,17 +1613,17 @@ mod bench {
             let reps = 2000;
             let t0 = std::time::Instant::now();
             for _ in 0..reps {
-                staircase_dots(isa, &a, ld, rows, full, &x, &mut t);
+                staircase_dots(isa, a, ld, rows, full, &x, &mut t);
             }
             let t1 = t0.elapsed().as_secs_f64() / reps as f64;
             let t0 = std::time::Instant::now();
             for _ in 0..reps {
-                staircase_axpy(isa, &a, ld, rows, full, &w, &[], &mut y, &mut []);
+                staircase_axpy(isa, a, ld, rows, full, &w, &[], &mut y, &mut []);
             }
             let t2 = t0.elapsed().as_secs_f64() / reps as f64;
             let t0 = std::time::Instant::now();
             for _ in 0..reps {
-                staircase_axpy(isa, &a, ld, rows, full, &w, &w, &mut y, &mut y2);
+                staircase_axpy(isa, a, ld, rows, full, &w, &w, &mut y, &mut y2);
             }
             let t3 = t0.elapsed().as_secs_f64() / reps as f64;
             println!(

@@ -24,6 +24,7 @@
 //! node-row slack bounds `Δs ≥ slack_lo` `[dims.node_row(k, j)]`. An infinite bound's
 //! side is masked out (`on = 0`, `s = 1`, `z = 0`) for the solve.
 
+use aligned_vec::AVec;
 use model::{NU, NX};
 
 use super::kernels::{Isa, MR, Staircase, round_up};
@@ -236,9 +237,9 @@ pub struct IpmWorkspace {
     pub bu_nom: Vec<MatXU>,
     pub du_nom: Vec<MatXU>,
     /// Nominal `S̄_kᵀ`, `k = 1..=N`, in `ld × NX` blocks `[k − 1]` (`ld × NX·N`, staircase).
-    pub s_nom: Vec<f64>,
+    pub s_nom: Matrix,
     /// The same for the particle being condensed.
-    pub s_part: Vec<f64>,
+    pub s_part: Matrix,
     /// Affine parts `c_k` of the nominal and of the current particle, `[k]`, `k = 0..=N`.
     pub c_nom: Vec<VecX>,
     pub c_part: Vec<VecX>,
@@ -247,13 +248,13 @@ pub struct IpmWorkspace {
 
     // ---- condensed QP ----
     /// Condensed Hessian of `(Δū, Δξ)`, `ld × ld`, both triangles (the `Δy` Hessian is `h_y I`).
-    pub h: Vec<f64>,
+    pub h: Matrix,
     /// Condensed gradient, `[nw]`, and the constant the condensing drops (so that
     /// `½wᵀHw + fᵀw + f0` is the QP objective).
     pub f: Vec<f64>,
     pub f0: f64,
     /// Row gradients, `ld × cols` staircase (module docs).
-    pub at: Vec<f64>,
+    pub at: Matrix,
     /// Right-hand sides of the sides, `[sides]` (0 where masked).
     pub h_side: Vec<f64>,
     /// 1 for a finite side, 0 for a masked one, `[sides]`.
@@ -284,7 +285,7 @@ pub struct IpmWorkspace {
     pub stiff: bool,
     /// Normal matrix and its factor, `ld × ld`, and the inverses of the factor's `4 × 4`
     /// diagonal blocks, `[16·⌈nz/4⌉]`.
-    pub k: Vec<f64>,
+    pub k: Matrix,
     pub inv_diag: Vec<f64>,
     /// `At` column weights of the normal matrix, `[cols]`.
     pub col_w: Vec<f64>,
@@ -322,6 +323,16 @@ pub struct IpmWorkspace {
     pub hw_dir: Vec<f64>,
 }
 
+/// A column-major matrix buffer whose columns the kernels read in `MR`-row tiles: aligned
+/// to a cache line, so that (with leading dimensions that are multiples of `MR`) no tile's
+/// load straddles two lines. Misaligned by 16 bytes, as `Vec<f64>` may leave it, the
+/// AVX-512 Gram update takes about 15 % longer (`kernels::bench`).
+pub type Matrix = AVec<f64>;
+
+fn matrix(len: usize) -> Matrix {
+    AVec::from_iter(0, std::iter::repeat_n(0.0, len))
+}
+
 impl IpmWorkspace {
     /// Allocate everything for `dims` (the backend's only allocation).
     pub fn new(dims: &QpDims) -> Self {
@@ -336,15 +347,15 @@ impl IpmWorkspace {
             p_nom: vec![MatXX::zeros(); n],
             bu_nom: vec![MatXU::zeros(); n],
             du_nom: vec![MatXU::zeros(); n],
-            s_nom: vec![0.0; l.ld * NX * n],
-            s_part: vec![0.0; l.ld * NX * n],
+            s_nom: matrix(l.ld * NX * n),
+            s_part: matrix(l.ld * NX * n),
             c_nom: vec![VecX::zeros(); n + 1],
             c_part: vec![VecX::zeros(); n + 1],
             chain_w: vec![0.0; NX * n],
-            h: vec![0.0; l.ld * l.ld],
+            h: matrix(l.ld * l.ld),
             f: vec![0.0; l.nw],
             f0: 0.0,
-            at: vec![0.0; l.ld * cols],
+            at: matrix(l.ld * cols),
             h_side: vec![0.0; l.sides],
             on: vec![0.0; l.sides],
             n_on: 0,
@@ -361,7 +372,7 @@ impl IpmWorkspace {
             aff: Direction::new(&l),
             dir: Direction::new(&l),
             stiff: false,
-            k: vec![0.0; l.ld * l.ld],
+            k: matrix(l.ld * l.ld),
             inv_diag: vec![0.0; 16 * l.nz.div_ceil(4)],
             col_w: vec![0.0; cols],
             d_y: vec![0.0; l.ny],
