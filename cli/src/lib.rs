@@ -5,6 +5,9 @@
 //! [`cmd::Command::run`]. Errors are `anyhow` here, at the edge: each names what was being
 //! done, and the binary prints it and exits non-zero. [`plot`] holds the shared chart helpers.
 
+// The subcommands' doc comments are clap's `--help` text, where a unit reads `[m]`; there
+// rustdoc would take it for a link.
+#[allow(rustdoc::broken_intra_doc_links)]
 pub mod cmd;
 pub mod plot;
 

@@ -142,7 +142,7 @@ pub struct LineChart {
     pub y_range: Option<Range<f64>>,
     /// Where the legend goes (`None` leaves it out).
     pub legend: Option<LegendPosition>,
-    /// Figure size for [`LineChart::save`] [px].
+    /// Figure size for [`LineChart::save`] \[px\].
     pub size: (u32, u32),
 }
 
@@ -196,7 +196,7 @@ impl LineChart {
         self
     }
 
-    /// Figure size for [`Self::save`] [px].
+    /// Figure size for [`Self::save`] \[px\].
     pub fn size(mut self, width: u32, height: u32) -> Self {
         self.size = (width, height);
         self

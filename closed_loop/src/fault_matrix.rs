@@ -11,15 +11,15 @@ use crate::experiment::{ControllerConfig, ExperimentError, Lab, Table};
 use crate::faults::{At, Burst, FaultPlan, FaultReport, InsFault, InsFaultKind, Kill, Stall};
 use crate::runner::{Outcome, RunSpec, run_with_faults};
 
-/// Centerline position just before turn 2's entry clothoid (it starts at 450.66 m) [m]:
+/// Centerline position just before turn 2's entry clothoid (it starts at 450.66 m) \[m\]:
 /// the car is braking into the turn.
 pub const TURN2_ENTRY_S_M: f64 = 445.0;
 
-/// Time of the mid-lap faults [s]: about 2 s into the flying lap (which begins ≈ 10.3 s after
+/// Time of the mid-lap faults \[s\]: about 2 s into the flying lap (which begins ≈ 10.3 s after
 /// the start on the back straight), on the main straight at ≈ 35 m/s, 5 s before turn 1.
 pub const MID_LAP_T_S: f64 = 12.5;
 
-/// A later kill [s]: ≈ 10 s into the flying lap, out of turn 1 onto the back straight.
+/// A later kill \[s\]: ≈ 10 s into the flying lap, out of turn 1 onto the back straight.
 pub const BACK_STRAIGHT_T_S: f64 = 20.0;
 
 /// One case of the matrix: a name for the table, its faults and how long it runs.
@@ -29,7 +29,7 @@ pub struct Case {
     pub faults: FaultPlan,
     /// Flying laps to complete.
     pub laps: u32,
-    /// Simulated-time limit [s]: a run still going then is on track (timed out).
+    /// Simulated-time limit \[s\]: a run still going then is on track (timed out).
     pub max_time_s: f64,
 }
 
@@ -171,14 +171,14 @@ pub struct CaseResult {
     pub verdict: Verdict,
     pub outcome: Outcome,
     pub lap_times_s: Vec<f64>,
-    /// Smallest distance of the CG to the track edge [m].
+    /// Smallest distance of the CG to the track edge \[m\].
     pub min_margin_m: f64,
     pub max_abs_beta_rad: f64,
-    /// Time in `Stale` and `Fallback` [s].
+    /// Time in `Stale` and `Fallback` \[s\].
     pub stale_s: f64,
     pub fallback_s: f64,
     pub faults: FaultReport,
-    /// Wall time of the run [s].
+    /// Wall time of the run \[s\].
     pub wall_s: f64,
 }
 

@@ -9,10 +9,10 @@ use crate::runner::TraceSample;
 pub struct Extremes {
     /// Largest speed [m/s].
     pub top_speed_mps: f64,
-    /// Smallest distance of the CG to the nearer track edge, `half_width − |n|` [m]
+    /// Smallest distance of the CG to the nearer track edge, `half_width − |n|` \[m\]
     /// (negative: off track; +∞ before the first observation).
     pub min_margin_m: f64,
-    /// Largest sideslip magnitude `|β|` [rad].
+    /// Largest sideslip magnitude `|β|` \[rad\].
     pub max_abs_beta_rad: f64,
 }
 
@@ -32,15 +32,15 @@ impl Extremes {
         }
     }
 
-    /// Take in one instant: speed `v` [m/s], sideslip `beta` [rad], lateral offset `n` from the
-    /// centerline [m] on a track of half-width `half_width` [m].
+    /// Take in one instant: speed `v` [m/s], sideslip `beta` \[rad\], lateral offset `n` from the
+    /// centerline \[m\] on a track of half-width `half_width` \[m\].
     pub fn observe(&mut self, v: f64, beta: f64, n: f64, half_width: f64) {
         self.top_speed_mps = self.top_speed_mps.max(v);
         self.max_abs_beta_rad = self.max_abs_beta_rad.max(beta.abs());
         self.min_margin_m = self.min_margin_m.min(half_width - n.abs());
     }
 
-    /// The extremes over a trace on a track of half-width `half_width` [m].
+    /// The extremes over a trace on a track of half-width `half_width` \[m\].
     pub fn of_trace(trace: &[TraceSample], half_width: f64) -> Self {
         let mut e = Self::new();
         for t in trace {

@@ -22,13 +22,13 @@ use plant::{CarState, Command, Ins, InsNoise, Plant, PlantSettings, Status};
 use serde::{Deserialize, Serialize};
 use shared_types::{ActuatorCommand, CommandMode, StateValidity, VehicleState};
 
-/// Default start: the beginning of the back straight on the racing line [m].
+/// Default start: the beginning of the back straight on the racing line \[m\].
 pub const DEFAULT_START_S_M: f64 = 290.0;
 
 /// When a tick's plan reaches the actuator.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ComputeDelay {
-    /// A fixed delay [ns] (deterministic runs).
+    /// A fixed delay \[ns\] (deterministic runs).
     Fixed(u64),
     /// The tick's measured wall time, rounded up to the plant step.
     Measured,
@@ -46,19 +46,19 @@ pub struct RunSpec {
     /// The default, the start of the back straight, has the car take turn 2 and the wet
     /// patch once before the first flying lap begins, as the paper's car arrived at it.
     pub start_s_m: f64,
-    /// Controller period [ns] (10 ms: 100 Hz).
+    /// Controller period \[ns\] (10 ms: 100 Hz).
     pub controller_period_ns: u64,
     pub compute_delay: ComputeDelay,
-    /// INS period [ns] (4 ms: 250 Hz).
+    /// INS period \[ns\] (4 ms: 250 Hz).
     pub ins_period_ns: u64,
     pub ins_noise: InsNoise,
     /// Seed of the INS noise.
     pub seed: u64,
     /// Initial speed relative to the racing line's [m/s].
     pub initial_speed_offset_mps: f64,
-    /// A run that has not finished by then ends as timed out [s].
+    /// A run that has not finished by then ends as timed out \[s\].
     pub max_time_s: f64,
-    /// Trace sample period [ms] (0: no trace).
+    /// Trace sample period \[ms\] (0: no trace).
     pub trace_every_ms: u32,
     /// SQP iterations that converge the first plan before the clock starts.
     pub prime_iterations: usize,
@@ -89,7 +89,7 @@ impl RunSpec {
     }
 }
 
-/// How a run ended, and where (centerline `s` [m], time [s]).
+/// How a run ended, and where (centerline `s` \[m\], time \[s\]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "outcome", rename_all = "snake_case")]
 pub enum Outcome {
@@ -112,7 +112,7 @@ impl Outcome {
         }
     }
 
-    /// Where it ended (centerline `s` [m]), if it did not complete.
+    /// Where it ended (centerline `s` \[m\]), if it did not complete.
     pub fn where_s(&self) -> Option<f64> {
         match *self {
             Outcome::Completed => None,
@@ -128,11 +128,11 @@ impl Outcome {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct TraceSample {
     pub t_s: f64,
-    /// Centerline arc length, unwrapped [m].
+    /// Centerline arc length, unwrapped \[m\].
     pub s_m: f64,
     pub x_m: f64,
     pub y_m: f64,
-    /// Lateral offset from the centerline [m].
+    /// Lateral offset from the centerline \[m\].
     pub n_m: f64,
     pub v_mps: f64,
     pub beta_rad: f64,
@@ -142,7 +142,7 @@ pub struct TraceSample {
     pub tau_brake_f_nm: f64,
 }
 
-/// Percentiles of one stage's time over the ticks of a run [ms].
+/// Percentiles of one stage's time over the ticks of a run \[ms\].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Percentiles {
     pub p50_ms: f64,
@@ -200,16 +200,16 @@ pub struct TickStats {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RunResult {
     pub outcome: Outcome,
-    /// Time of each completed lap [s].
+    /// Time of each completed lap \[s\].
     pub lap_times_s: Vec<f64>,
     pub top_speed_mps: f64,
-    /// Smallest distance of the CG to the track edge [m] (negative: off track).
+    /// Smallest distance of the CG to the track edge \[m\] (negative: off track).
     pub min_margin_m: f64,
     pub max_abs_beta_rad: f64,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time_s: f64,
     pub ticks: TickStats,
-    /// Time the actuator spent in each mode other than tracking [s].
+    /// Time the actuator spent in each mode other than tracking \[s\].
     pub stale_s: f64,
     pub fallback_s: f64,
     #[serde(skip)]
@@ -261,7 +261,7 @@ impl World {
         }
     }
 
-    /// The car on the racing line at `s` [m], at the line's speed plus `dv` [m/s].
+    /// The car on the racing line at `s` \[m\], at the line's speed plus `dv` [m/s].
     pub fn initial_state(&self, s: f64, dv: f64) -> CarState {
         let mut x = self.reference.at(s).x;
         let v = x[ix::V];

@@ -12,7 +12,7 @@ use model::NX;
 /// Per-tick timings of the shadow planner.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ShadowTimes {
-    /// Whole tick [ns].
+    /// Whole tick \[ns\].
     pub tick_ns: Vec<u64>,
     pub linearize_ns: Vec<u64>,
     pub solve_ns: Vec<u64>,

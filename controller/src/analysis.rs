@@ -32,7 +32,7 @@ use crate::sqp::SqpSettings;
 /// (the particle Newton solve stops at 1e-9).
 pub const SIMULATED_TOL: f64 = 1e-7;
 
-/// Sideslip beyond which a car has spun out [rad] (DESIGN.md §2).
+/// Sideslip beyond which a car has spun out \[rad\] (DESIGN.md §2).
 pub const SPIN_OUT_BETA_RAD: f64 = 0.35;
 
 /// Fresh guesses tried for a particle whose simulation stalls in range.
@@ -138,13 +138,13 @@ pub struct SolveReport {
     pub max_defect: f64,
     /// Particles whose simulation failed at the solution (they spin).
     pub particles_lost: u32,
-    /// CVaR auxiliary `ξ` [m] (0 for an OCP).
+    /// CVaR auxiliary `ξ` \[m\] (0 for an OCP).
     pub xi: f64,
-    /// Elastic slack `σ` of the CVaR constraint [m] (0 when the constraint holds).
+    /// Elastic slack `σ` of the CVaR constraint \[m\] (0 when the constraint holds).
     pub sigma: f64,
-    /// CVaR excesses `y^i` [m].
+    /// CVaR excesses `y^i` \[m\].
     pub y: Vec<f64>,
-    /// Wall time of the solve [s].
+    /// Wall time of the solve \[s\].
     pub wall_s: f64,
 }
 
@@ -157,7 +157,7 @@ pub struct Solution {
     pub particles: Vec<TireParams>,
     /// The solution: nominal chain first, then the particles, on `s_k = s0 + k Δs`.
     pub iterate: Iterate,
-    /// Horizon `N` and node spacing `Δs` [m].
+    /// Horizon `N` and node spacing `Δs` \[m\].
     pub horizon: usize,
     pub ds_m: f64,
     pub report: SolveReport,
@@ -168,9 +168,9 @@ pub struct Solution {
 pub struct Trajectory {
     /// The tire parameters it runs under.
     pub theta: TireParams,
-    /// Path position of each node [m].
+    /// Path position of each node \[m\].
     pub s: Vec<f64>,
-    /// States `(r, v, β, ω_r, ΔF_z, e, Δφ, t)` per node (`t` from node 0 [s]).
+    /// States `(r, v, β, ω_r, ΔF_z, e, Δφ, t)` per node (`t` from node 0 \[s\]).
     pub x: Vec<[f64; NX]>,
     /// Controls applied `(δ, τ_comb,r, τ_brakes,f)` per node (the feedback law's, saturated).
     pub u: Vec<[f64; NU]>,
@@ -206,12 +206,12 @@ impl Trajectory {
 /// What the table of paper §V reports for one trajectory.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Metrics {
-    /// Largest track-bound violation `max_k (|e_k − e_mid,k| − Δe_k)` over nodes `1..` [m],
+    /// Largest track-bound violation `max_k (|e_k − e_mid,k| − Δe_k)` over nodes `1..` \[m\],
     /// against the track edges: positive leaves the track, negative is the smallest margin.
     pub max_violation_m: f64,
-    /// Largest `|β|` [rad].
+    /// Largest `|β|` \[rad\].
     pub max_abs_beta_rad: f64,
-    /// Time at the last simulated node [s].
+    /// Time at the last simulated node \[s\].
     pub t_final_s: f64,
 }
 
@@ -256,7 +256,7 @@ impl Problem {
     }
 
     /// Solve the OCP (`particles` empty) or RA-OCP for nominal `θ = nominal` from the path
-    /// state `state = (r, v, β, ω_r, ΔF_z, e, Δφ, s)` (8th entry: path position [m]), with up
+    /// state `state = (r, v, β, ω_r, ΔF_z, e, Δφ, s)` (8th entry: path position \[m\]), with up
     /// to `max_iterations` SQP iterations from the reference, stopping at convergence.
     pub fn solve(
         &self,

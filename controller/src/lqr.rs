@@ -79,7 +79,7 @@ pub struct LqrSettings {
     pub state_weights: [f64; NXL],
     /// Diagonal of `R` on `(δ, τ_comb,r, τ_brakes,f)`, each > 0 [1/rad², 1/(N m)², 1/(N m)²].
     pub control_weights: [f64; NU],
-    /// Target grid spacing [m]: the lap is split into `round(L / grid_m)` equal intervals.
+    /// Target grid spacing \[m\]: the lap is split into `round(L / grid_m)` equal intervals.
     pub grid_m: f64,
     /// Convergence of the Riccati recursion: largest relative change of a cost-to-go matrix
     /// (Frobenius norm) from one sweep to the next [-].
@@ -292,7 +292,7 @@ impl LinearModel {
         Self::along(veh, reference, theta, 0.0, lap / n as f64, n)
     }
 
-    /// `n` intervals of length `ds_m` [m] from `s0_m` [m], linearized at the reference under
+    /// `n` intervals of length `ds_m` \[m\] from `s0_m` \[m\], linearized at the reference under
     /// `theta` (each node linearized once and shared by its two intervals).
     pub fn along(
         veh: &Vehicle,
@@ -342,12 +342,12 @@ impl LinearModel {
         })
     }
 
-    /// Path position of node 0 [m].
+    /// Path position of node 0 \[m\].
     pub fn s0_m(&self) -> f64 {
         self.s0_m
     }
 
-    /// Interval length `Δs` [m].
+    /// Interval length `Δs` \[m\].
     pub fn ds_m(&self) -> f64 {
         self.ds_m
     }
@@ -519,7 +519,7 @@ pub struct GainSchedule {
 }
 
 impl GainSchedule {
-    /// The schedule of a lap LQR on a lap grid of spacing `ds_m` [m] (the `t` column
+    /// The schedule of a lap LQR on a lap grid of spacing `ds_m` \[m\] (the `t` column
     /// zero). Panics if `lqr` has no gains or `ds_m` is not positive.
     pub fn from_lqr(lqr: &LapLqr, ds_m: f64) -> Self {
         assert!(!lqr.gains.is_empty() && ds_m > 0.0);
@@ -535,12 +535,12 @@ impl GainSchedule {
         Self { ds_m, gains }
     }
 
-    /// Grid spacing `Δs` [m].
+    /// Grid spacing `Δs` \[m\].
     pub fn ds_m(&self) -> f64 {
         self.ds_m
     }
 
-    /// Lap length `n Δs` [m].
+    /// Lap length `n Δs` \[m\].
     pub fn lap_m(&self) -> f64 {
         self.ds_m * self.gains.len() as f64
     }
@@ -592,7 +592,7 @@ pub fn gain_schedules(
         .collect()
 }
 
-/// Write the gains of a horizon starting at `s0` [m] into `ocp`: for particle `i = 1..=M` and
+/// Write the gains of a horizon starting at `s0` \[m\] into `ocp`: for particle `i = 1..=M` and
 /// node `k = 0..=N`, `K^i_k = schedules[i − 1].gain_at(s0 + k Δs)`. Allocation-free.
 pub fn install(ocp: &mut Ocp, schedules: &[GainSchedule], s0: f64) -> Result<(), InstallError> {
     let dims = *ocp.dims();

@@ -63,7 +63,7 @@ pub struct Weights {
 pub struct OcpSettings {
     /// Horizon `N` (intervals).
     pub horizon: usize,
-    /// Path-progress step `Δs` [m].
+    /// Path-progress step `Δs` \[m\].
     pub ds_m: f64,
     pub weights: Weights,
     /// Proximal weight on the scaled step (regularizes the nearly linear QP; DESIGN.md §4).
@@ -85,19 +85,19 @@ pub struct OcpSettings {
 /// variables, on the grid `s_k = s0 + k Δs`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Iterate {
-    /// Path position of node 0 [m].
+    /// Path position of node 0 \[m\].
     pub s0: f64,
     /// States, `[dims.node(i, k)]`.
     pub x: Vec<[f64; NX]>,
     /// Nominal controls `ū_k`, `k = 0..=N`.
     pub u: Vec<[f64; NU]>,
-    /// CVaR auxiliary `ξ` [m].
+    /// CVaR auxiliary `ξ` \[m\].
     pub xi: f64,
-    /// CVaR excesses `y^i ≥ 0` [m], `[i − 1]`.
+    /// CVaR excesses `y^i ≥ 0` \[m\], `[i − 1]`.
     pub y: Vec<f64>,
-    /// Elastic slack `σ ≥ 0` of the CVaR constraint [m].
+    /// Elastic slack `σ ≥ 0` of the CVaR constraint \[m\].
     pub sigma: f64,
-    /// Elastic slacks `≥ 0` of the nominal node rows (track bounds) [m],
+    /// Elastic slacks `≥ 0` of the nominal node rows (track bounds) \[m\],
     /// `[dims.node_row(k, j)]`.
     pub node_slack: Vec<f64>,
 }

@@ -101,7 +101,7 @@ pub struct ControllerFaultStats {
     pub ticks_busy: u64,
     /// Cold restarts after a kill.
     pub restarts: u32,
-    /// Stalled ticks, and their total extra delay as slept [ms].
+    /// Stalled ticks, and their total extra delay as slept \[ms\].
     pub stalls: u64,
     pub stalled_ms: f64,
     /// When the first fault began [s since the first state].

@@ -25,7 +25,7 @@ use crate::sqp::{Sqp, SqpSettings, SqpStatus, StepReport};
 pub struct RacingLineSettings {
     /// Intervals around the lap (`Δs = L / N`).
     pub intervals: usize,
-    /// Largest lateral offset of the CG from the centerline [m].
+    /// Largest lateral offset of the CG from the centerline \[m\].
     pub max_offset_m: f64,
     /// Regularization: control-rate weights `W` (per squared unit per m²) and `R`.
     pub weights: Weights,
@@ -38,7 +38,7 @@ pub struct RacingLineSettings {
     pub stall_window: usize,
     pub stall_tol_s: f64,
     pub tol_defect: f64,
-    /// Spacing of the samples of the reference written to file [m].
+    /// Spacing of the samples of the reference written to file \[m\].
     pub reference_grid_m: f64,
 }
 
@@ -92,14 +92,14 @@ pub enum RacingLineError {
 /// The converged racing line on the centerline grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RacingLine {
-    /// Centerline lap length [m] and node spacing [m].
+    /// Centerline lap length \[m\] and node spacing \[m\].
     pub lap_m: f64,
     pub ds_m: f64,
     /// States relative to the centerline at the `N + 1` nodes (`t` from 0 to the lap time).
     pub x: Vec<[f64; NX]>,
     /// Controls at the nodes.
     pub u: Vec<[f64; NU]>,
-    /// Lap time [s].
+    /// Lap time \[s\].
     pub lap_time_s: f64,
     /// SQP iterations used and the last report.
     pub iterations: usize,
@@ -356,7 +356,7 @@ impl RacingLine {
     }
 }
 
-/// Distances [m] along the path's left normal at `s` to the track's left (`> 0`) and right
+/// Distances \[m\] along the path's left normal at `s` to the track's left (`> 0`) and right
 /// (`< 0`) edges, found by bisection on the centerline offset.
 pub fn edge_distances(track: &Track, path: &Path, s: f64) -> (f64, f64) {
     let p = path.pose(s, 0.0);

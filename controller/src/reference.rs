@@ -91,7 +91,7 @@ impl Reference {
         })
     }
 
-    /// Lap length `L` [m].
+    /// Lap length `L` \[m\].
     pub fn lap_m(&self) -> f64 {
         self.lap_m
     }
@@ -101,7 +101,7 @@ impl Reference {
         self.kappa.len()
     }
 
-    /// Grid spacing [m].
+    /// Grid spacing \[m\].
     pub fn grid_m(&self) -> f64 {
         self.lap_m / self.samples() as f64
     }
@@ -167,13 +167,13 @@ pub struct ReferenceFile {
     pub format: String,
     /// Format version, [`REFERENCE_VERSION`].
     pub version: u32,
-    /// Arc length of the closed path [m].
+    /// Arc length of the closed path \[m\].
     pub lap_m: f64,
-    /// Lap time of the line [s].
+    /// Lap time of the line \[s\].
     pub lap_time_s: f64,
     /// Tire parameters it was computed for, `(μ_f, μ_r, C_f, C_r)`.
     pub theta: [f64; 4],
-    /// Path samples at `s_j = j · lap / n`: position [m], heading [rad], curvature [1/m].
+    /// Path samples at `s_j = j · lap / n`: position \[m\], heading \[rad\], curvature [1/m].
     pub x_m: Vec<f64>,
     pub y_m: Vec<f64>,
     pub heading_rad: Vec<f64>,
@@ -181,7 +181,7 @@ pub struct ReferenceFile {
     /// Reference states `(r, v, β, ω_r, ΔF_z, e, Δφ, t)` and controls `(δ, τ_comb,r, τ_brakes,f)`.
     pub x_ref: Vec<[f64; NX]>,
     pub u_ref: Vec<[f64; NU]>,
-    /// Distance along the left normal to the left track edge (> 0) and right edge (< 0) [m].
+    /// Distance along the left normal to the left track edge (> 0) and right edge (< 0) \[m\].
     pub edge_left_m: Vec<f64>,
     pub edge_right_m: Vec<f64>,
 }
@@ -320,7 +320,7 @@ impl ReferenceFile {
             .map_err(|e| ReferenceFileError::Path(e, file.to_owned()))
     }
 
-    /// The MPC's reference, planning `margin_m` [m] inside the track edges.
+    /// The MPC's reference, planning `margin_m` \[m\] inside the track edges.
     pub fn reference(&self, file: &str, margin_m: f64) -> Result<Reference, ReferenceFileError> {
         Reference::new(
             self.lap_m,

@@ -57,13 +57,13 @@ impl PlanStatus {
 /// `s_k = s0 + k Δs`, `k = 0..=N`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
-    /// Path position of node 0 [m] (unwrapped: it keeps growing over laps).
+    /// Path position of node 0 \[m\] (unwrapped: it keeps growing over laps).
     pub s0: f64,
-    /// Node spacing `Δs` [m].
+    /// Node spacing `Δs` \[m\].
     pub ds: f64,
     /// Nominal controls `(δ, τ_comb,r, τ_brakes,f)` per node.
     pub u: Vec<[f64; NU]>,
-    /// Predicted nominal states per node (8th entry: time since node 0 [s]).
+    /// Predicted nominal states per node (8th entry: time since node 0 \[s\]).
     pub x: Vec<[f64; NX]>,
     pub status: PlanStatus,
     /// Status of this tick's QP (`Solved` when it was not reached).
@@ -82,7 +82,7 @@ pub struct Plan {
     pub particles_lost: u32,
     /// Stage times of this tick.
     pub times: StageTimes,
-    /// Whole tick [ns].
+    /// Whole tick \[ns\].
     pub tick_ns: u64,
     /// Whether the plan is to be tracked with its feedback law (`shared_types::plan_flags`).
     pub feedback: bool,
@@ -240,7 +240,7 @@ impl<B: QpBackend> Rti<B> {
     }
 
     /// One tick from the path state `x = (r, v, β, ω_r, ΔF_z, e, Δφ, s)` (the 8th entry is
-    /// the unwrapped path position `s` [m]). Returns the plan in force after the tick.
+    /// the unwrapped path position `s` \[m\]). Returns the plan in force after the tick.
     pub fn tick(&mut self, state: &[f64; NX]) -> &Plan {
         let start = Instant::now();
         if !state_is_plausible(state) {
@@ -454,7 +454,7 @@ pub fn state_is_plausible(x: &[f64; NX]) -> bool {
         && x[ix::E].abs() <= MAX_LATERAL_OFFSET_M
 }
 
-/// Largest `|e|` [m] from the reference a state may have: the track is 6 m wide either side
+/// Largest `|e|` \[m\] from the reference a state may have: the track is 6 m wide either side
 /// of its centerline and the racing line stays within 5 m of it, so `|e| ≤ 11 m` on track;
 /// beyond 20 m the pose or the map is wrong (the estimator bridge uses the same bound).
 pub const MAX_LATERAL_OFFSET_M: f64 = 20.0;

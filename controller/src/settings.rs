@@ -20,13 +20,13 @@ pub enum SettingsError {
 pub struct MpcSettings {
     /// Horizon `N` (intervals).
     pub horizon: usize,
-    /// Path-progress step `Δs` [m].
+    /// Path-progress step `Δs` \[m\].
     pub ds_m: f64,
     /// Cost weights `Q, R, W` and the time weight.
     pub weights: Weights,
     /// Proximal weight on the scaled QP step.
     pub proximal: f64,
-    /// How far inside the track edges the MPC plans [m].
+    /// How far inside the track edges the MPC plans \[m\].
     pub planning_margin_m: f64,
     /// CVaR level `α` of the risk-averse MPC.
     pub alpha: f64,

@@ -151,7 +151,7 @@ pub const RISK_AVERSE_ITERATIONS_PER_TICK: usize = 3;
 /// shorter (docs/mpc-log.md, "Where the risk-averse tail comes from", "Tried and not kept").
 pub const NOMINAL_QP_TOLERANCE: f64 = 1e-7;
 
-/// Longest tick budget that configuration may ask for [ms]: a longer one is a typo.
+/// Longest tick budget that configuration may ask for \[ms\]: a longer one is a typo.
 pub const TICK_BUDGET_MAX_MS: f64 = 10_000.0;
 
 /// A tick budget that is not a number of milliseconds in `(0, TICK_BUDGET_MAX_MS]`.

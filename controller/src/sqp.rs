@@ -92,7 +92,7 @@ pub enum SqpStatus {
     InfeasibleStart = 3,
 }
 
-/// Wall time of each stage of one iteration [ns].
+/// Wall time of each stage of one iteration \[ns\].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct StageTimes {
     pub linearize_ns: u64,

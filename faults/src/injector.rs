@@ -22,9 +22,9 @@ pub enum InsFate {
 /// What the injector decided for a controller tick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TickFate {
-    /// Tick normally, its plan `extra_ns` [ns] late (a stall; 0 otherwise).
+    /// Tick normally, its plan `extra_ns` \[ns\] late (a stall; 0 otherwise).
     Run {
-        /// The stall's extra delay [ns].
+        /// The stall's extra delay \[ns\].
         extra_ns: u64,
     },
     /// Tick after a cold restart (reset, prime, then tick).
@@ -95,9 +95,9 @@ impl SplitMix {
 /// and keeps the [`FaultReport`]. Allocates only in [`Injector::new`], so that a real-time
 /// loop may call it.
 ///
-/// Times are `now_ns` [ns] on the caller's clock, counted from the run's start (the lock-step
+/// Times are `now_ns` \[ns\] on the caller's clock, counted from the run's start (the lock-step
 /// runner's simulated time; a process's time since its first input); positions are the
-/// unwrapped centerline `s` [m].
+/// unwrapped centerline `s` \[m\].
 #[derive(Clone, Debug)]
 pub struct Injector {
     active: bool,
@@ -134,7 +134,7 @@ pub struct ProcessFaults {
 
 impl ProcessFaults {
     /// The part `part` (e.g. [`FaultPlan::controller_part`]) of the plan in `path`, for a lap
-    /// of `lap_m` [m]; `what` names its faults in messages.
+    /// of `lap_m` \[m\]; `what` names its faults in messages.
     ///
     /// # Errors
     ///
@@ -188,7 +188,7 @@ impl ProcessFaults {
 }
 
 impl Injector {
-    /// The injector of `plan` for a lap of `lap_m` [m].
+    /// The injector of `plan` for a lap of `lap_m` \[m\].
     ///
     /// # Errors
     ///
@@ -235,7 +235,7 @@ impl Injector {
         self.active
     }
 
-    /// Resolve window starts at `now_ns` with the car at unwrapped centerline `s` [m].
+    /// Resolve window starts at `now_ns` with the car at unwrapped centerline `s` \[m\].
     pub fn observe(&mut self, now_ns: u64, s: f64) {
         let prev = if self.prev_s.is_finite() {
             self.prev_s
@@ -374,7 +374,7 @@ impl Injector {
         TickFate::Run { extra_ns: 0 }
     }
 
-    /// When the last fault window ends [s], or `None` if one never ends or none began.
+    /// When the last fault window ends \[s\], or `None` if one never ends or none began.
     pub fn fault_end_s(&self) -> Option<f64> {
         let c = &self.controller;
         if c.drop_every > 0 || c.drop_probability > 0.0 {

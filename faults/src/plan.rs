@@ -4,23 +4,23 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Where a fault window starts: at `t_s` [s], at the first crossing of the centerline
+/// Where a fault window starts: at `t_s` \[s\], at the first crossing of the centerline
 /// position `s_m` [m, in `[0, L)`], or (both given) at the first crossing of `s_m` at or after
 /// `t_s`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct At {
-    /// Time [s] from the run's start (simulated time in the lock-step runner; in a process,
+    /// Time \[s\] from the run's start (simulated time in the lock-step runner; in a process,
     /// since its first input).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub t_s: Option<f64>,
-    /// Centerline arc length [m] (taken modulo the lap).
+    /// Centerline arc length \[m\] (taken modulo the lap).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub s_m: Option<f64>,
 }
 
 impl At {
-    /// At time `t_s` [s].
+    /// At time `t_s` \[s\].
     pub fn time(t_s: f64) -> Self {
         Self {
             t_s: Some(t_s),
@@ -28,7 +28,7 @@ impl At {
         }
     }
 
-    /// At the first crossing of centerline position `s_m` [m] at or after `t_s` [s].
+    /// At the first crossing of centerline position `s_m` \[m\] at or after `t_s` \[s\].
     pub fn position_after(s_m: f64, t_s: f64) -> Self {
         Self {
             t_s: Some(t_s),
@@ -56,29 +56,29 @@ impl At {
 pub struct Burst {
     /// Its start.
     pub at: At,
-    /// Length [s].
+    /// Length \[s\].
     pub duration_s: f64,
 }
 
-/// One stalled tick: the first tick at or after `at` delivers its plan `delay_ms` [ms] later
+/// One stalled tick: the first tick at or after `at` delivers its plan `delay_ms` \[ms\] later
 /// than normal; the controller runs no other tick meanwhile.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Stall {
     /// When: the first tick at or after it is the stalled one.
     pub at: At,
-    /// Extra delay [ms].
+    /// Extra delay \[ms\].
     pub delay_ms: f64,
 }
 
-/// The controller killed at `at`; restarted `restart_after_s` [s] later if given (cold: the
+/// The controller killed at `at`; restarted `restart_after_s` \[s\] later if given (cold: the
 /// warm start is forgotten and primed again on the first valid state).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Kill {
     /// When the controller dies.
     pub at: At,
-    /// Dead time before the cold restart [s]; none: dead for good.
+    /// Dead time before the cold restart \[s\]; none: dead for good.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub restart_after_s: Option<f64>,
 }
@@ -109,15 +109,15 @@ pub enum InsFaultKind {
     Nan,
     /// Every field of the sample (header and flags included) is random bits.
     Garbage,
-    /// The position is offset by `offset_m` [m] along x and y each.
+    /// The position is offset by `offset_m` \[m\] along x and y each.
     Jump {
-        /// Offset [m].
+        /// Offset \[m\].
         offset_m: f64,
     },
-    /// The sample carries the stamp `back_ms` [ms] before the newest stamp delivered before
+    /// The sample carries the stamp `back_ms` \[ms\] before the newest stamp delivered before
     /// the window (a replayed old sample).
     OutOfOrder {
-        /// How far back [ms].
+        /// How far back \[ms\].
         back_ms: f64,
     },
 }
@@ -143,7 +143,7 @@ pub struct InsFault {
     pub kind: InsFaultKind,
     /// Its start.
     pub at: At,
-    /// Length [s].
+    /// Length \[s\].
     pub duration_s: f64,
 }
 

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-/// What a faulted run measured (times [s] on the run's clock: simulated time in the lock-step
+/// What a faulted run measured (times \[s\] on the run's clock: simulated time in the lock-step
 /// runner, time since the first input in a process). The processes fill in only their
 /// injector's counters; the actuator's side (stale, fallback, recovery) is the runner's.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -12,9 +12,9 @@ pub struct FaultReport {
     /// When the last fault window ended; `None` if a fault never ended (random drops, a kill
     /// without restart) or none began.
     pub fault_end_s: Option<f64>,
-    /// From the fault's start to the actuator's first `Fallback` step after it [s].
+    /// From the fault's start to the actuator's first `Fallback` step after it \[s\].
     pub time_to_fallback_s: Option<f64>,
-    /// From the fault's end to the first `Tracking` step at or after it [s] (0 if the actuator
+    /// From the fault's end to the first `Tracking` step at or after it \[s\] (0 if the actuator
     /// never left `Tracking`).
     pub time_to_recover_s: Option<f64>,
     /// Whether the actuator was ever `Stale` or `Fallback` after the fault began.

@@ -9,22 +9,22 @@ use serde::Deserialize;
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Vehicle {
-    /// Mass `m` [kg].
+    /// Mass `m` \[kg\].
     #[serde(rename = "mass_kg")]
     pub m: f64,
     /// Yaw inertia `I_z` [kg m²].
     #[serde(rename = "yaw_inertia_kgm2")]
     pub i_z: f64,
-    /// Distance from the center of gravity to the front axle `a` [m].
+    /// Distance from the center of gravity to the front axle `a` \[m\].
     #[serde(rename = "cg_to_front_axle_m")]
     pub a: f64,
-    /// Distance from the center of gravity to the rear axle `b` [m].
+    /// Distance from the center of gravity to the rear axle `b` \[m\].
     #[serde(rename = "cg_to_rear_axle_m")]
     pub b: f64,
-    /// Center-of-gravity height `h_cg` [m].
+    /// Center-of-gravity height `h_cg` \[m\].
     #[serde(rename = "cg_height_m")]
     pub h_cg: f64,
-    /// Wheel radius `r_w` [m].
+    /// Wheel radius `r_w` \[m\].
     #[serde(rename = "wheel_radius_m")]
     pub r_w: f64,
     /// Rear axle rotational inertia `I_w` [kg m²].
@@ -39,17 +39,17 @@ pub struct Vehicle {
 }
 
 impl Vehicle {
-    /// Wheelbase `a + b` [m].
+    /// Wheelbase `a + b` \[m\].
     pub fn wheelbase(&self) -> f64 {
         self.a + self.b
     }
 
-    /// Static front axle load `F_nom,zf = m g b / (a + b)` [N].
+    /// Static front axle load `F_nom,zf = m g b / (a + b)` \[N\].
     pub fn f_nom_zf(&self) -> f64 {
         self.m * self.g * self.b / self.wheelbase()
     }
 
-    /// Static rear axle load `F_nom,zr = m g a / (a + b)` [N].
+    /// Static rear axle load `F_nom,zr = m g a / (a + b)` \[N\].
     pub fn f_nom_zr(&self) -> f64 {
         self.m * self.g * self.a / self.wheelbase()
     }
@@ -79,7 +79,7 @@ impl Range {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorLimits {
-    /// Road-wheel steering angle `δ` [rad].
+    /// Road-wheel steering angle `δ` \[rad\].
     #[serde(rename = "steer_rad")]
     pub delta: Range,
     /// Combined rear torque `τ_comb,r` (engine > 0, brake < 0) at the wheels [N m].

@@ -24,16 +24,16 @@ pub const BUILTIN: [(&str, &str); 2] = [("dry", DRY_TOML), ("wet", WET_TOML)];
 /// A stretch of track with its own tire parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Patch {
-    /// Start of the interval, centerline arc length [m] (included).
+    /// Start of the interval, centerline arc length \[m\] (included).
     pub s_start_m: f64,
-    /// End of the interval [m] (excluded); `s_end_m − s_start_m ≤` one lap, wraps over the lap end.
+    /// End of the interval \[m\] (excluded); `s_end_m − s_start_m ≤` one lap, wraps over the lap end.
     pub s_end_m: f64,
     /// The plant's tire parameters on the patch.
     pub theta: TireParams,
 }
 
 impl Patch {
-    /// Whether centerline arc length `s` [m] lies on the patch, on a lap of `lap_length` [m].
+    /// Whether centerline arc length `s` \[m\] lies on the patch, on a lap of `lap_length` \[m\].
     pub fn contains(&self, s: f64, lap_length: f64) -> bool {
         (s - self.s_start_m).rem_euclid(lap_length) < self.s_end_m - self.s_start_m
     }
@@ -69,7 +69,7 @@ struct PatchFile {
 }
 
 impl Scenario {
-    /// Parse and validate scenario TOML text for a lap of `lap_length` [m]; `file` names it in
+    /// Parse and validate scenario TOML text for a lap of `lap_length` \[m\]; `file` names it in
     /// errors.
     pub fn from_toml(file: &str, text: &str, lap_length: f64) -> Result<Self, ConfigError> {
         let raw: ScenarioFile = parse_toml(file, text)?;
@@ -89,12 +89,12 @@ impl Scenario {
         Ok(scenario)
     }
 
-    /// Load and validate a scenario file for a lap of `lap_length` [m].
+    /// Load and validate a scenario file for a lap of `lap_length` \[m\].
     pub fn load(path: &Path, lap_length: f64) -> Result<Self, ConfigError> {
         Self::from_toml(&path.display().to_string(), &read_file(path)?, lap_length)
     }
 
-    /// A shipped scenario by name (`dry`, `wet`), validated for a lap of `lap_length` [m].
+    /// A shipped scenario by name (`dry`, `wet`), validated for a lap of `lap_length` \[m\].
     pub fn builtin(name: &str, lap_length: f64) -> Option<Result<Self, ConfigError>> {
         BUILTIN.iter().find(|(n, _)| *n == name).map(|(n, text)| {
             Self::from_toml(
@@ -183,8 +183,8 @@ impl Scenario {
         Ok(out)
     }
 
-    /// The plant's θ at centerline arc length `s_centerline` [m] (any value; wrapped on a lap
-    /// of `lap_length` [m]): the patch's θ on a patch, `nominal` elsewhere. Does not allocate.
+    /// The plant's θ at centerline arc length `s_centerline` \[m\] (any value; wrapped on a lap
+    /// of `lap_length` \[m\]): the patch's θ on a patch, `nominal` elsewhere. Does not allocate.
     pub fn theta_at(&self, s_centerline: f64, nominal: &TireParams, lap_length: f64) -> TireParams {
         self.patches
             .iter()

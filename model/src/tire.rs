@@ -17,12 +17,12 @@ use num_dual::DualNum;
 pub trait Scalar: DualNum<Primitive = f64> + Copy {}
 impl<D: DualNum<Primitive = f64> + Copy> Scalar for D {}
 
-/// Longitudinal and lateral force of one axle in the wheel frame [N].
+/// Longitudinal and lateral force of one axle in the wheel frame \[N\].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AxleForce<D> {
-    /// Longitudinal force `F_x` [N], positive forward.
+    /// Longitudinal force `F_x` \[N\], positive forward.
     pub fx: D,
-    /// Lateral force `F_y` [N], positive to the left.
+    /// Lateral force `F_y` \[N\], positive to the left.
     pub fy: D,
 }
 
@@ -41,7 +41,7 @@ pub fn sliding_threshold<D: Scalar>(f_max: D, c: f64) -> D {
     f_max * (3.0 / c)
 }
 
-/// Force magnitude over total slip, `F_total(σ) / σ` [N].
+/// Force magnitude over total slip, `F_total(σ) / σ` \[N\].
 ///
 /// For `σ < σ_slip`: `C − C²σ/(3F_max) + C³σ²/(27F_max²)`; beyond: `F_max / σ` (full sliding).
 /// Equals `C` at `σ = 0`; zero when `F_max = 0` (no grip left).
@@ -58,7 +58,7 @@ pub fn force_per_slip<D: Scalar>(sigma: D, c: f64, f_max: D) -> D {
     }
 }
 
-/// Force magnitude `F_total(σ)` [N] (for plots and tests; the model uses [`force_per_slip`]).
+/// Force magnitude `F_total(σ)` \[N\] (for plots and tests; the model uses [`force_per_slip`]).
 pub fn total_force<D: Scalar>(sigma: D, c: f64, f_max: D) -> D {
     force_per_slip(sigma, c, f_max) * sigma
 }
@@ -66,9 +66,9 @@ pub fn total_force<D: Scalar>(sigma: D, c: f64, f_max: D) -> D {
 /// Front axle force: the brake force derates the friction circle, no longitudinal slip.
 ///
 /// - `tan_alpha`: tangent of the front slip angle [-];
-/// - `fz`: front normal load [N] (clamped at 0: a lifted wheel has no grip);
+/// - `fz`: front normal load \[N\] (clamped at 0: a lifted wheel has no grip);
 /// - `tau_brake`: front brake torque at the wheels `τ_brakes,f ≤ 0` [N m];
-/// - `r_w`: wheel radius [m]; `mu`, `c`: `μ_f` [-], `C_f` [N].
+/// - `r_w`: wheel radius \[m\]; `mu`, `c`: `μ_f` [-], `C_f` \[N\].
 pub fn front<D: Scalar>(
     tan_alpha: D,
     fz: D,
@@ -102,7 +102,7 @@ pub fn front<D: Scalar>(
 /// Rear axle force from the slip angle and the slip ratio `κ_r = (r_w ω_r − v)/v`.
 ///
 /// - `tan_alpha`: tangent of the rear slip angle [-]; `kappa`: slip ratio [-];
-/// - `fz`: rear normal load [N] (clamped at 0); `mu`, `c`: `μ_r` [-], `C_r` [N].
+/// - `fz`: rear normal load \[N\] (clamped at 0); `mu`, `c`: `μ_r` [-], `C_r` \[N\].
 pub fn rear<D: Scalar>(tan_alpha: D, kappa: D, fz: D, mu: f64, c: f64) -> AxleForce<D> {
     let fz = if fz.re() > 0.0 { fz } else { D::zero() };
     let f_max = fz * mu;

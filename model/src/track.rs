@@ -10,30 +10,30 @@
 //! intervals of the oval that contain a kink of `κ(s)` (a straight meeting a clothoid). So
 //! position and heading are continuous everywhere, and exact at the samples.
 //!
-//! Conventions: `s` [m] wraps modulo the length `L` everywhere (negative too); `n` [m] is the
-//! lateral offset, positive to the left of the direction of travel; the heading `ψ` [rad] is
+//! Conventions: `s` \[m\] wraps modulo the length `L` everywhere (negative too); `n` \[m\] is the
+//! lateral offset, positive to the left of the direction of travel; the heading `ψ` \[rad\] is
 //! measured counter-clockwise from the x axis; `κ` [1/m] is positive in left turns.
 
 use std::f64::consts::{PI, TAU};
 
-/// Sample spacing [m] requested for the oval's centerline; the actual spacing is `L / n`
+/// Sample spacing \[m\] requested for the oval's centerline; the actual spacing is `L / n`
 /// with `n = ⌈L / 0.25⌉`, here 2406 samples of ≈ 0.24993 m. Dense enough that the
 /// interpolation is exact to ≈ 1e-6 m even across a kink of `κ(s)` (module docs), and that the
 /// global projection's Newton iteration starts within an eighth of a metre of its answer.
 pub const DEFAULT_SAMPLE_DS_M: f64 = 0.25;
 
-/// Half-width of the oval [m]: the centre of gravity is off track beyond `|n| > 6 m`.
+/// Half-width of the oval \[m\]: the centre of gravity is off track beyond `|n| > 6 m`.
 pub const OVAL_HALF_WIDTH_M: f64 = 6.0;
-/// Radius of the oval's arcs [m].
+/// Radius of the oval's arcs \[m\].
 pub const OVAL_ARC_RADIUS_M: f64 = 40.0;
-/// Length of each straight [m].
+/// Length of each straight \[m\].
 pub const OVAL_STRAIGHT_M: f64 = 150.0;
-/// Length of each clothoid transition [m].
+/// Length of each clothoid transition \[m\].
 pub const OVAL_CLOTHOID_M: f64 = 25.0;
-/// Angle of each arc [rad]: the two clothoids of a turn add `2 · 25/(2·40) = 0.625` rad, so the
+/// Angle of each arc \[rad\]: the two clothoids of a turn add `2 · 25/(2·40) = 0.625` rad, so the
 /// turn is π.
 pub const OVAL_ARC_ANGLE_RAD: f64 = PI - 0.625;
-/// Lap length [m]: `2·150 + 4·25 + 2·40·(π − 0.625) = 350 + 80π ≈ 601.3274`.
+/// Lap length \[m\]: `2·150 + 4·25 + 2·40·(π − 0.625) = 350 + 80π ≈ 601.3274`.
 pub const OVAL_LAP_M: f64 = 350.0 + 80.0 * PI;
 
 /// Gauss–Legendre nodes on [-1, 1] (5 points, exact for polynomials of degree 9).
@@ -53,12 +53,12 @@ const GL_W: [f64; 5] = [
     0.236_926_885_056_189_1,
 ];
 
-/// `a` wrapped into `[−π, π]` [rad].
+/// `a` wrapped into `[−π, π]` \[rad\].
 pub fn wrap_to_pi(a: f64) -> f64 {
     a - TAU * (a / TAU).round()
 }
 
-/// A planar pose: position [m] and heading `psi` [rad].
+/// A planar pose: position \[m\] and heading `psi` \[rad\].
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Pose {
     pub x: f64,
@@ -66,15 +66,15 @@ pub struct Pose {
     pub psi: f64,
 }
 
-/// A point expressed relative to a path: arc length `s ∈ [0, L)` [m] of the foot point and
-/// lateral offset `n` [m], positive to the left.
+/// A point expressed relative to a path: arc length `s ∈ [0, L)` \[m\] of the foot point and
+/// lateral offset `n` \[m\], positive to the left.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Projection {
     pub s: f64,
     pub n: f64,
 }
 
-/// One sample of a path: position [m], heading `psi` [rad] and curvature `kappa` [1/m].
+/// One sample of a path: position \[m\], heading `psi` \[rad\] and curvature `kappa` [1/m].
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct PathSample {
     pub x: f64,
@@ -86,20 +86,20 @@ pub struct PathSample {
 /// A piece of a centerline.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Segment {
-    /// Zero curvature over `length` [m].
+    /// Zero curvature over `length` \[m\].
     Straight { length: f64 },
-    /// Curvature linear in `s` from `kappa_start` to `kappa_end` [1/m] over `length` [m].
+    /// Curvature linear in `s` from `kappa_start` to `kappa_end` [1/m] over `length` \[m\].
     Clothoid {
         length: f64,
         kappa_start: f64,
         kappa_end: f64,
     },
-    /// Constant curvature `kappa` [1/m] over `length` [m].
+    /// Constant curvature `kappa` [1/m] over `length` \[m\].
     Arc { length: f64, kappa: f64 },
 }
 
 impl Segment {
-    /// Length of the segment [m].
+    /// Length of the segment \[m\].
     pub fn length(&self) -> f64 {
         match *self {
             Segment::Straight { length }
@@ -121,7 +121,7 @@ impl Segment {
         }
     }
 
-    /// Pose after `t ∈ [0, length]` [m] along the segment from `start`.
+    /// Pose after `t ∈ [0, length]` \[m\] along the segment from `start`.
     pub fn advance(&self, start: Pose, t: f64) -> Pose {
         let (k0, k1) = self.kappa_ends();
         let q = if self.length() > 0.0 {
@@ -193,7 +193,7 @@ pub enum PathError {
     /// A segment's length or curvature is not acceptable.
     #[error("segment {index}: {problem}")]
     BadSegment { index: usize, problem: &'static str },
-    /// The segments do not end where they started (position gap [m], heading gap modulo 2π [rad]).
+    /// The segments do not end where they started (position gap \[m\], heading gap modulo 2π \[rad\]).
     #[error("the path does not close: end is {gap_m} m and {heading_gap_rad} rad from the start")]
     NotClosed { gap_m: f64, heading_gap_rad: f64 },
     /// Fewer samples or points than a closed curve needs.
@@ -245,7 +245,7 @@ const PROJECT_MIN_METRIC: f64 = 0.05;
 
 impl Path {
     /// Sample the curve made of `segments` from `start`, with spacing close to `sample_ds`
-    /// [m] (exactly `L / ⌈L / sample_ds⌉`). The segments must close the loop: position within
+    /// \[m\] (exactly `L / ⌈L / sample_ds⌉`). The segments must close the loop: position within
     /// 1e-6 m and heading within 1e-9 rad of a multiple of 2π.
     pub fn from_segments(
         start: Pose,
@@ -328,7 +328,7 @@ impl Path {
     }
 
     /// A path from `samples` at `s_i = i L / n`, `i = 0 … n−1`, of a closed curve of length
-    /// `length` [m]; sample `n` is sample 0 again. Headings may be wrapped or unwrapped (they
+    /// `length` \[m\]; sample `n` is sample 0 again. Headings may be wrapped or unwrapped (they
     /// are unwrapped here, assuming less than π of turn between samples). Consecutive samples
     /// must be one grid step apart within 1% (a check that the grid is in arc length).
     pub fn from_samples(length: f64, samples: &[PathSample]) -> Result<Self, PathError> {
@@ -379,7 +379,7 @@ impl Path {
 
     /// A path through `points` of a closed curve (the last point joins the first; a repeated
     /// first point at the end is dropped): a periodic cubic spline in chord length, resampled
-    /// in its own arc length with spacing close to `sample_ds` [m], heading and curvature taken
+    /// in its own arc length with spacing close to `sample_ds` \[m\], heading and curvature taken
     /// from the spline (`κ = (x'y'' − y'x'')/|r'|³`). The loop closes exactly by construction.
     pub fn from_points_periodic(points: &[(f64, f64)], sample_ds: f64) -> Result<Self, PathError> {
         if !(sample_ds.is_finite() && sample_ds > 0.0) {
@@ -467,12 +467,12 @@ impl Path {
         }
     }
 
-    /// Length `L` of the closed path [m].
+    /// Length `L` of the closed path \[m\].
     pub fn length(&self) -> f64 {
         self.length
     }
 
-    /// Spacing `Δs = L / n` of the stored samples [m].
+    /// Spacing `Δs = L / n` of the stored samples \[m\].
     pub fn sample_ds(&self) -> f64 {
         self.ds
     }
@@ -487,19 +487,19 @@ impl Path {
         self.samples[i]
     }
 
-    /// Heading gained over one lap [rad]: `2π` for a counter-clockwise loop, `−2π` clockwise.
+    /// Heading gained over one lap \[rad\]: `2π` for a counter-clockwise loop, `−2π` clockwise.
     pub fn total_turn(&self) -> f64 {
         self.samples[self.samples.len() - 1].psi - self.samples[0].psi
     }
 
-    /// `s` wrapped into `[0, L)` [m].
+    /// `s` wrapped into `[0, L)` \[m\].
     pub fn wrap(&self, s: f64) -> f64 {
         let w = s.rem_euclid(self.length);
         // rem_euclid of a tiny negative number rounds to L itself.
         if w >= self.length { 0.0 } else { w }
     }
 
-    /// Signed shortest difference `a − b` along the loop, in `[−L/2, L/2)` [m].
+    /// Signed shortest difference `a − b` along the loop, in `[−L/2, L/2)` \[m\].
     pub fn s_diff(&self, a: f64, b: f64) -> f64 {
         let half = 0.5 * self.length;
         (a - b + half).rem_euclid(self.length) - half
@@ -520,7 +520,7 @@ impl Path {
         a.kappa + (b.kappa - a.kappa) * (t * self.inv_ds)
     }
 
-    /// Heading `ψ(s)` [rad] of the tangent, counter-clockwise from the x axis.
+    /// Heading `ψ(s)` \[rad\] of the tangent, counter-clockwise from the x axis.
     ///
     /// Continuous and unwrapped along one lap: `ψ(0)` is the start heading and
     /// `ψ(s) → ψ(0) + total_turn()` as `s → L`. `s` is wrapped first, so at the lap wrap the
@@ -538,7 +538,7 @@ impl Path {
         a.psi + (a.kappa + self.heading_fix[i] * self.inv_ds) * t + 0.5 * q * t * t
     }
 
-    /// Position `(x, y)` [m] of the path at `s`.
+    /// Position `(x, y)` \[m\] of the path at `s`.
     pub fn point(&self, s: f64) -> (f64, f64) {
         let (i, t) = self.locate(s);
         self.point_in(i, t)
@@ -554,8 +554,8 @@ impl Path {
         (a.x + cx + w * fx, a.y + cy + w * fy)
     }
 
-    /// The pose at offset `n` [m] (positive left) from the path at `s`; `psi` is the path
-    /// heading [rad] (as [`Path::heading`]).
+    /// The pose at offset `n` \[m\] (positive left) from the path at `s`; `psi` is the path
+    /// heading \[rad\] (as [`Path::heading`]).
     pub fn pose(&self, s: f64, n: f64) -> Pose {
         let (i, t) = self.locate(s);
         let (x, y) = self.point_in(i, t);
@@ -568,10 +568,10 @@ impl Path {
         }
     }
 
-    /// Foot point `s` [m] and signed offset `n` [m] of the point `(x, y)` [m]: the `s` at which
+    /// Foot point `s` \[m\] and signed offset `n` \[m\] of the point `(x, y)` \[m\]: the `s` at which
     /// the path's normal passes through the point.
     ///
-    /// With a `hint_s` [m] (e.g. the previous answer), Newton's method runs from the hint and
+    /// With a `hint_s` \[m\] (e.g. the previous answer), Newton's method runs from the hint and
     /// is accepted if it converges within 10 m of it and within 25 m of the path; otherwise, or
     /// without a hint, the nearest sample over the whole lap seeds the same iteration. Local
     /// search is O(1), the global search O(n) (a few µs on the oval); neither allocates. Newton
@@ -632,8 +632,8 @@ impl Path {
         None
     }
 
-    /// Curvilinear coordinates of a moving point: `(s, n, Δφ)` with `s` [m] and `n` [m] as in
-    /// [`Path::project`], and `Δφ = wrap_to_pi(course − ψ(s))` [rad], where `course` [rad] is
+    /// Curvilinear coordinates of a moving point: `(s, n, Δφ)` with `s` \[m\] and `n` \[m\] as in
+    /// [`Path::project`], and `Δφ = wrap_to_pi(course − ψ(s))` \[rad\], where `course` \[rad\] is
     /// the direction of the velocity vector (`ψ_body + β` for a car).
     pub fn frenet(&self, x: f64, y: f64, course: f64, hint_s: Option<f64>) -> (f64, f64, f64) {
         let p = self.project(x, y, hint_s);
@@ -802,7 +802,7 @@ fn thomas(a: &[f64], b: &[f64], c: &[f64], d: &[f64]) -> Vec<f64> {
 pub struct Track {
     /// The centerline; friction patches and the off-track test refer to its `s` and `n`.
     pub centerline: Path,
-    /// Lateral distance [m] from the centerline beyond which the centre of gravity is off track.
+    /// Lateral distance \[m\] from the centerline beyond which the centre of gravity is off track.
     pub half_width_m: f64,
 }
 
@@ -821,12 +821,12 @@ impl Track {
         }
     }
 
-    /// Lap length of the centerline [m].
+    /// Lap length of the centerline \[m\].
     pub fn lap_length(&self) -> f64 {
         self.centerline.length()
     }
 
-    /// Whether a lateral offset `n` [m] from the centerline is off track: `|n| > half-width`.
+    /// Whether a lateral offset `n` \[m\] from the centerline is off track: `|n| > half-width`.
     pub fn is_off_track(&self, n: f64) -> bool {
         n.abs() > self.half_width_m
     }

@@ -90,7 +90,7 @@ pub fn residual_from_nodes(
 }
 
 /// Assemble the interval linearization from the two node linearizations, with interval
-/// length `ds` [m].
+/// length `ds` \[m\].
 pub fn interval_from_nodes(
     ds: f64,
     x_k: &[f64; NX],

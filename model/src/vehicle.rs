@@ -23,25 +23,25 @@ pub mod ix {
     pub const R: usize = 0;
     /// Speed `v` [m/s] (magnitude of the CG velocity).
     pub const V: usize = 1;
-    /// Sideslip `β` [rad].
+    /// Sideslip `β` \[rad\].
     pub const BETA: usize = 2;
     /// Rear wheelspeed `ω_r` [rad/s].
     pub const OMEGA_R: usize = 3;
-    /// Load transferred from the front to the rear axle `ΔF_z` [N].
+    /// Load transferred from the front to the rear axle `ΔF_z` \[N\].
     pub const D_FZ: usize = 4;
-    /// Lateral deviation from the path `e` [m], positive to the left.
+    /// Lateral deviation from the path `e` \[m\], positive to the left.
     pub const E: usize = 5;
-    /// Angle of the velocity to the path tangent `Δφ` [rad].
+    /// Angle of the velocity to the path tangent `Δφ` \[rad\].
     pub const D_PHI: usize = 6;
-    /// Path progress `s` [m] (time domain).
+    /// Path progress `s` \[m\] (time domain).
     pub const S: usize = 7;
-    /// Time `t` [s] (path-progress domain).
+    /// Time `t` \[s\] (path-progress domain).
     pub const T: usize = 7;
 }
 
 /// Indices into the control vector.
 pub mod iu {
-    /// Road-wheel steering angle `δ` [rad].
+    /// Road-wheel steering angle `δ` \[rad\].
     pub const DELTA: usize = 0;
     /// Combined rear torque `τ_comb,r` [N m]: engine when positive, rear brake when negative.
     pub const TAU_R: usize = 1;
@@ -49,7 +49,7 @@ pub mod iu {
     pub const TAU_BF: usize = 2;
 }
 
-/// The tire forces `(F_xf, F_yf, F_xr, F_yr)` [N], each axle in its wheel frame.
+/// The tire forces `(F_xf, F_yf, F_xr, F_yr)` \[N\], each axle in its wheel frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Forces<D> {
     pub front: AxleForce<D>,
@@ -86,7 +86,7 @@ pub fn slips<D: Scalar>(veh: &Vehicle, r: D, v: D, beta: D, omega_r: D, delta: D
     }
 }
 
-/// Axle loads `(F_zf, F_zr) = (F_nom,zf − ΔF_z, F_nom,zr + ΔF_z)` [N].
+/// Axle loads `(F_zf, F_zr) = (F_nom,zf − ΔF_z, F_nom,zr + ΔF_z)` \[N\].
 pub fn axle_loads<D: Scalar>(veh: &Vehicle, d_fz: D) -> (D, D) {
     (-d_fz + veh.f_nom_zf(), d_fz + veh.f_nom_zr())
 }

@@ -54,7 +54,7 @@ pub fn stiff_rate_bound(veh: &Vehicle, theta: &TireParams, v: f64) -> f64 {
     wheel.max(slip).max(yaw) / v
 }
 
-/// Number of RK4 substeps for a step of `dt` [s] at speed `v` [m/s]: enough that
+/// Number of RK4 substeps for a step of `dt` \[s\] at speed `v` [m/s]: enough that
 /// `|λ| h ≤` [`MAX_STIFF_STEP`] for [`stiff_rate_bound`]. One at racing speeds with dt = 1 ms
 /// (down to ≈ 4.5 m/s); the rear wheel mode stiffens as `1/v`, so slow driving takes a few.
 pub fn substeps(veh: &Vehicle, theta: &TireParams, v: f64, dt: f64) -> usize {
@@ -66,7 +66,7 @@ pub fn substeps(veh: &Vehicle, theta: &TireParams, v: f64, dt: f64) -> usize {
     }
 }
 
-/// One classic RK4 step of `h` [s] with the controls and θ held constant.
+/// One classic RK4 step of `h` \[s\] with the controls and θ held constant.
 pub fn rk4(veh: &Vehicle, car: &CarState, u: &[f64; NU], theta: &TireParams, h: f64) -> CarState {
     let x0 = car.to_array();
     let at =

@@ -11,9 +11,9 @@ use crate::state::CarState;
 /// Standard deviations of the INS noise (zero: exact).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct InsNoise {
-    /// Position [m].
+    /// Position \[m\].
     pub position_m: f64,
-    /// Heading [rad].
+    /// Heading \[rad\].
     pub heading_rad: f64,
     /// Body velocities [m/s].
     pub velocity_mps: f64,

@@ -22,7 +22,7 @@ use crate::state::CarState;
 /// Actuator command, held constant over one step (zero-order hold).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Command {
-    /// Road-wheel steering angle `δ` [rad], positive to the left.
+    /// Road-wheel steering angle `δ` \[rad\], positive to the left.
     pub delta_rad: f64,
     /// Combined rear torque at the wheels `τ_comb,r` [N m]: engine when positive, rear brake
     /// when negative.
@@ -47,7 +47,7 @@ impl Command {
     }
 }
 
-/// How the run stands. Every end carries the centerline `s` [m] and time `t` [s] at which it
+/// How the run stands. Every end carries the centerline `s` \[m\] and time `t` \[s\] at which it
 /// was detected (the end of the step that crossed the threshold).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Status {
@@ -71,11 +71,11 @@ impl Status {
 /// The car's curvilinear coordinates relative to the track centerline.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frenet {
-    /// Centerline arc length of the foot point, in `[0, L)` [m].
+    /// Centerline arc length of the foot point, in `[0, L)` \[m\].
     pub s: f64,
-    /// Lateral offset from the centerline [m], positive to the left.
+    /// Lateral offset from the centerline \[m\], positive to the left.
     pub n: f64,
-    /// Angle of the velocity to the centerline tangent, in `[−π, π]` [rad].
+    /// Angle of the velocity to the centerline tangent, in `[−π, π]` \[rad\].
     pub dphi: f64,
 }
 
@@ -225,7 +225,7 @@ impl Plant {
         self.status
     }
 
-    /// Elapsed time since the start of the run [s] (steps × dt, so it does not drift).
+    /// Elapsed time since the start of the run \[s\] (steps × dt, so it does not drift).
     pub fn time_s(&self) -> f64 {
         self.steps as f64 * self.settings.dt_s
     }
@@ -240,14 +240,14 @@ impl Plant {
         self.frenet
     }
 
-    /// Centerline arc length, counted on over laps [m]: the initial `s ∈ [0, L)` plus the
+    /// Centerline arc length, counted on over laps \[m\]: the initial `s ∈ [0, L)` plus the
     /// signed progress since (each step's progress is taken modulo the lap, so it must stay
     /// below half a lap, as it does by orders of magnitude).
     pub fn s_unwrapped(&self) -> f64 {
         self.s_unwrapped
     }
 
-    /// Signed distance travelled along the centerline since the start of the run [m].
+    /// Signed distance travelled along the centerline since the start of the run \[m\].
     pub fn distance_m(&self) -> f64 {
         self.s_unwrapped - self.s_start
     }

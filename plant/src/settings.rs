@@ -3,10 +3,10 @@
 /// How the plant integrates and when a run ends.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlantSettings {
-    /// Step length [s] of [`crate::Plant::step`], the zero-order-hold period of the command.
+    /// Step length \[s\] of [`crate::Plant::step`], the zero-order-hold period of the command.
     /// In (0, 0.01]; 1 ms by default (DESIGN.md §5: RK4 at 1 kHz or finer).
     pub dt_s: f64,
-    /// Spin-out threshold on `|β|` [rad], in (0, π/2); 0.35 by default (DESIGN.md §2).
+    /// Spin-out threshold on `|β|` \[rad\], in (0, π/2); 0.35 by default (DESIGN.md §2).
     pub spin_beta_rad: f64,
     /// Below this speed [m/s] the run is `Stalled` and integration stops, because the model
     /// divides by `v` (slip angles, slip ratio, `β̇`). Positive; 1 m/s by default.
@@ -72,7 +72,7 @@ pub enum PlantError {
         value: f64,
         expected: &'static str,
     },
-    /// The track's half-width is not a positive finite number [m].
+    /// The track's half-width is not a positive finite number \[m\].
     #[error("track half-width = {0} m must be finite and positive")]
     HalfWidth(f64),
 }

@@ -9,27 +9,27 @@ pub const NG: usize = 8;
 /// The car in global coordinates (SI units, angles counter-clockwise).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct CarState {
-    /// Position of the centre of gravity, east [m].
+    /// Position of the centre of gravity, east \[m\].
     pub x: f64,
-    /// Position of the centre of gravity, north [m].
+    /// Position of the centre of gravity, north \[m\].
     pub y: f64,
-    /// Body heading `ψ` [rad] (not wrapped: it keeps counting over laps).
+    /// Body heading `ψ` \[rad\] (not wrapped: it keeps counting over laps).
     pub psi: f64,
     /// Yaw rate `r = ψ̇` [rad/s].
     pub r: f64,
     /// Speed `v` of the centre of gravity [m/s].
     pub v: f64,
-    /// Sideslip `β` [rad]: the velocity points along the course `ψ + β`.
+    /// Sideslip `β` \[rad\]: the velocity points along the course `ψ + β`.
     pub beta: f64,
     /// Rear wheelspeed `ω_r` [rad/s].
     pub omega_r: f64,
-    /// Load transferred from the front to the rear axle `ΔF_z` [N].
+    /// Load transferred from the front to the rear axle `ΔF_z` \[N\].
     pub d_fz: f64,
 }
 
 impl CarState {
     /// Driving straight ahead at speed `v` [m/s] from `pose`, wheels rolling freely
-    /// (`ω_r = v / r_w`, with the wheel radius `r_w` [m]), no yaw, no sideslip, no load transfer.
+    /// (`ω_r = v / r_w`, with the wheel radius `r_w` \[m\]), no yaw, no sideslip, no load transfer.
     pub fn free_rolling(pose: Pose, v: f64, r_w: f64) -> Self {
         Self {
             x: pose.x,
@@ -41,7 +41,7 @@ impl CarState {
         }
     }
 
-    /// Direction of the velocity, `ψ + β` [rad].
+    /// Direction of the velocity, `ψ + β` \[rad\].
     pub fn course(&self) -> f64 {
         self.psi + self.beta
     }
@@ -81,8 +81,8 @@ impl CarState {
     }
 
     /// The model's time-domain state `(r, v, β, ω_r, ΔF_z, e, Δφ, s)` relative to `path`
-    /// (see `model::vehicle::ix`): `s` [m] and `e` [m] from [`Path::project`] with `hint_s`,
-    /// `Δφ = wrap_to_pi(ψ + β − ψ_path(s))` [rad].
+    /// (see `model::vehicle::ix`): `s` \[m\] and `e` \[m\] from [`Path::project`] with `hint_s`,
+    /// `Δφ = wrap_to_pi(ψ + β − ψ_path(s))` \[rad\].
     pub fn to_path_state(&self, path: &Path, hint_s: Option<f64>) -> [f64; NX] {
         let (s, e, d_phi) = path.frenet(self.x, self.y, self.course(), hint_s);
         let mut x = [0.0; NX];
@@ -98,7 +98,7 @@ impl CarState {
     }
 
     /// The global state of the model's time-domain state `x = (r, v, β, ω_r, ΔF_z, e, Δφ, s)`
-    /// relative to `path`: the pose at `(s, e)`, and `ψ = ψ_path(s) + Δφ − β` [rad] on the
+    /// relative to `path`: the pose at `(s, e)`, and `ψ = ψ_path(s) + Δφ − β` \[rad\] on the
     /// path's heading branch (add multiples of 2π to continue a lap count).
     pub fn from_path_state(path: &Path, x: &[f64; NX]) -> Self {
         let pose = path.pose(x[ix::S], x[ix::E]);
@@ -114,7 +114,7 @@ impl CarState {
         }
     }
 
-    /// Body heading wrapped into `[−π, π]` [rad].
+    /// Body heading wrapped into `[−π, π]` \[rad\].
     pub fn psi_wrapped(&self) -> f64 {
         wrap_to_pi(self.psi)
     }

@@ -9,7 +9,7 @@ use closed_loop::experiment::summary::{group_table, run_table};
 use closed_loop::experiment::{Progress, Summary};
 use model::scenario::Scenario;
 
-/// Resolve scenario names or files for a lap of `lap_m` [m].
+/// Resolve scenario names or files for a lap of `lap_m` \[m\].
 pub fn scenarios(names: &[String], lap_m: f64) -> anyhow::Result<Vec<Scenario>> {
     anyhow::ensure!(!names.is_empty(), "--scenario: name at least one scenario");
     names

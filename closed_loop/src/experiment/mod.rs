@@ -36,7 +36,7 @@ pub struct ControllerConfig {
     /// Its name in tables and plots (unique within a plan).
     pub label: String,
     pub spec: ControllerSpec,
-    /// Tick rate [Hz].
+    /// Tick rate \[Hz\].
     pub rate_hz: f64,
 }
 
@@ -65,9 +65,9 @@ pub struct Plan {
     /// Base seed of the perturbations and the INS noise.
     pub seed: u64,
     pub perturbation: PerturbationRange,
-    /// Trace sample period [ms] (0: no traces).
+    /// Trace sample period \[ms\] (0: no traces).
     pub trace_every_ms: u32,
-    /// Simulated-time limit of a run [s]; a run still going then ends as timed out.
+    /// Simulated-time limit of a run \[s\]; a run still going then ends as timed out.
     pub max_time_s: f64,
     /// When a tick's plan reaches the actuator (default: a fixed 5 ms, deterministic).
     pub compute_delay: ComputeDelay,
@@ -105,7 +105,7 @@ impl Plan {
         }
     }
 
-    /// The default time limit for `laps` flying laps [s]: 30 s plus 45 s a lap. An out-lap
+    /// The default time limit for `laps` flying laps \[s\]: 30 s plus 45 s a lap. An out-lap
     /// and a flying lap take about 34 s; a car at half the racing pace is as good as stopped.
     pub fn default_max_time_s(laps: u32) -> f64 {
         30.0 + 45.0 * laps as f64
@@ -236,7 +236,7 @@ impl Lab {
         })
     }
 
-    /// The racing line as the MPC sees it, its bounds `margin_m` [m] inside the track edges.
+    /// The racing line as the MPC sees it, its bounds `margin_m` \[m\] inside the track edges.
     pub fn reference(&self, margin_m: f64) -> Result<Reference, ExperimentError> {
         Ok(self.file.reference(REFERENCE_NAME, margin_m)?)
     }

@@ -39,31 +39,31 @@ pub struct RunSummary {
     /// `μ_f` of the scenario's first friction patch in this run (`None`: no patches).
     pub patch_mu: Option<f64>,
     pub outcome: Outcome,
-    /// Where a run that did not complete ended, centerline `s` in `[0, lap)` [m].
+    /// Where a run that did not complete ended, centerline `s` in `[0, lap)` \[m\].
     pub where_s_m: Option<f64>,
     /// Whether that point lies on a friction patch of the run's scenario.
     pub on_patch: Option<bool>,
-    /// Time of each completed flying lap [s].
+    /// Time of each completed flying lap \[s\].
     pub lap_times_s: Vec<f64>,
     pub top_speed_mps: f64,
-    /// Smallest distance of the CG to the track edge [m] (negative: off track).
+    /// Smallest distance of the CG to the track edge \[m\] (negative: off track).
     pub min_margin_m: f64,
     pub max_abs_beta_rad: f64,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub sim_time_s: f64,
     pub ticks: u64,
     /// Ticks that produced a fresh plan.
     pub fresh_ticks: u64,
-    /// Tick wall time, median and 99th percentile [ms].
+    /// Tick wall time, median and 99th percentile \[ms\].
     pub tick_p50_ms: f64,
     pub tick_p99_ms: f64,
-    /// Wall time of the whole run [s].
+    /// Wall time of the whole run \[s\].
     pub wall_s: f64,
 }
 
 impl RunSummary {
     /// Summarise `result` of the run `id` on `scenario` (as perturbed for the run), on a lap
-    /// of `lap_m` [m], which took `wall_s` [s].
+    /// of `lap_m` \[m\], which took `wall_s` \[s\].
     pub fn new(
         result: &RunResult,
         id: RunIdentity<'_>,
@@ -119,16 +119,16 @@ pub struct GroupSummary {
     pub completed: u32,
     /// Runs that did not complete, over all runs [-].
     pub failure_rate: f64,
-    /// Where the failed runs ended, centerline `s` [m], by run.
+    /// Where the failed runs ended, centerline `s` \[m\], by run.
     pub failed_at_s_m: Vec<f64>,
     /// Flying laps completed, over all runs (failed runs included).
     pub laps: u32,
-    /// Mean and best of those laps [s] (`None`: no lap completed).
+    /// Mean and best of those laps \[s\] (`None`: no lap completed).
     pub mean_lap_s: Option<f64>,
     pub best_lap_s: Option<f64>,
     /// Mean over the runs of their top speed [m/s].
     pub mean_top_speed_mps: f64,
-    /// Worst over the runs: smallest margin [m], largest |β| [rad].
+    /// Worst over the runs: smallest margin \[m\], largest |β| \[rad\].
     pub min_margin_m: f64,
     pub max_abs_beta_rad: f64,
 }

@@ -122,10 +122,10 @@ pub struct Grid {
     pub runs: u32,
     pub laps: u32,
     pub seed: u64,
-    /// Controller rate [Hz].
+    /// Controller rate \[Hz\].
     pub rate_hz: f64,
     pub perturbation: PerturbationRange,
-    /// Simulated-time limit of a run [s].
+    /// Simulated-time limit of a run \[s\].
     pub max_time_s: f64,
 }
 

@@ -158,7 +158,7 @@ impl CondensedIpmSettings {
     }
 }
 
-/// Wall time of the stages of the last solve [ns].
+/// Wall time of the stages of the last solve \[ns\].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SolveTimes {
     pub condense_ns: u64,
