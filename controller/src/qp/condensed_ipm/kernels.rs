@@ -431,9 +431,10 @@ pub fn gemm_nt(
 
 /// Lower triangle (by tiles: some entries above the diagonal are written too) of
 /// `C[0..rows, 0..rows] += Σ_r w_r a_r a_rᵀ`, `a_r` the columns of the staircase `A` (shape
-/// `shape`), skipping the zero part of the staircase. `rows` is rounded up to [`MR`]. With
-/// `worker`, the output columns are split at [`gram_split`] between the calling thread and
-/// the helper: bit for bit the same result as the calling thread alone.
+/// `shape`), skipping the zero part of the staircase, which must hold zeros all the same (a
+/// tile reads the rows below its first one from the first row's start). `rows` is rounded up
+/// to [`MR`]. With `worker`, the output columns are split at [`gram_split`] between the
+/// calling thread and the helper: bit for bit the same result as the calling thread alone.
 #[allow(clippy::too_many_arguments)]
 pub fn gram_lower(
     worker: Option<&Worker>,
