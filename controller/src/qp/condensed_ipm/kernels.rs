@@ -1194,22 +1194,46 @@ mod tests {
         }
     }
 
+    /// The CVaR rows' staircase of the risk-averse IPM at M = 10, N = 32 (`nr + M` columns a
+    /// step, `M` full ones), with its `3N + 1` rows.
+    const IPM_SHAPE: (Staircase, usize) = (
+        Staircase {
+            per_step: 11,
+            rows_per_step: 3,
+            steps: 32,
+            tail: 10,
+        },
+        97,
+    );
+
+    /// A staircase `A` of `shape` with `full` rows (random where it may be nonzero, zero in
+    /// the rest, as the solver keeps it), random column weights and a random `C` to add to:
+    /// `(ld, a, w, c)`.
+    fn staircase_case(
+        shape: Staircase,
+        full: usize,
+        s: &mut u64,
+    ) -> (usize, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let ld = round_up(full, MR);
+        let mut a = vec![0.0; ld * shape.cols()];
+        for c in 0..shape.cols() {
+            for i in 0..shape.len(c, full) {
+                a[c * ld + i] = lcg(s);
+            }
+        }
+        let w = (0..shape.cols()).map(|_| lcg(s)).collect();
+        let c = (0..ld * ld).map(|_| lcg(s)).collect();
+        (ld, a, w, c)
+    }
+
     #[test]
     fn the_gram_split_by_output_columns_is_the_gram_bit_for_bit() {
         let worker = crate::worker::Worker::start().unwrap();
         let mut s = 9;
         for isa in isas() {
-            // the IPM's shape (N = 32 steps, nr + M columns each, M full ones) and a small one
+            // the IPM's shape and a small one
             for (shape, full) in [
-                (
-                    Staircase {
-                        per_step: 11,
-                        rows_per_step: 3,
-                        steps: 32,
-                        tail: 10,
-                    },
-                    97,
-                ),
+                IPM_SHAPE,
                 (
                     Staircase {
                         per_step: 8,
@@ -1220,15 +1244,7 @@ mod tests {
                     21,
                 ),
             ] {
-                let ld = round_up(full, MR);
-                let mut a = vec![0.0; ld * shape.cols()];
-                for c in 0..shape.cols() {
-                    for i in 0..shape.len(c, full) {
-                        a[c * ld + i] = lcg(&mut s);
-                    }
-                }
-                let w: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s)).collect();
-                let start: Vec<f64> = (0..ld * ld).map(|_| lcg(&mut s)).collect();
+                let (ld, a, w, start) = staircase_case(shape, full, &mut s);
                 let mut whole = start.clone();
                 gram_lower(None, isa, &mut whole, ld, full, &a, ld, &w, shape);
                 let mut on_two = start.clone();
@@ -1259,15 +1275,7 @@ mod tests {
         }
         let mut s = 5;
         for (shape, full) in [
-            (
-                Staircase {
-                    per_step: 11,
-                    rows_per_step: 3,
-                    steps: 32,
-                    tail: 10,
-                },
-                97,
-            ),
+            IPM_SHAPE,
             (
                 Staircase {
                     per_step: 8,
@@ -1278,15 +1286,7 @@ mod tests {
                 33,
             ),
         ] {
-            let ld = round_up(full, MR);
-            let mut a = vec![0.0; ld * shape.cols()];
-            for c in 0..shape.cols() {
-                for i in 0..shape.len(c, full) {
-                    a[c * ld + i] = lcg(&mut s);
-                }
-            }
-            let w: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s) + 0.6).collect();
-            let start: Vec<f64> = (0..ld * ld).map(|_| lcg(&mut s)).collect();
+            let (ld, a, w, start) = staircase_case(shape, full, &mut s);
             let (mut wide, mut narrow) = (start.clone(), start.clone());
             gram_lower_impl::<Fused512, MR_WIDE, NR_WIDE>(
                 &mut wide,
