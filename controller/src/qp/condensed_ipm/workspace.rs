@@ -325,8 +325,8 @@ pub struct IpmWorkspace {
 
 /// A column-major matrix buffer whose columns the kernels read in `MR`-row tiles: aligned
 /// to a cache line, so that (with leading dimensions that are multiples of `MR`) no tile's
-/// load straddles two lines. Misaligned by 16 bytes, as `Vec<f64>` may leave it, the
-/// AVX-512 Gram update takes about 15 % longer (`kernels::bench`).
+/// load straddles two lines. Misaligned by 16 bytes, as a large `Vec<f64>` from glibc is,
+/// the AVX-512 Gram update takes 6–18 % longer (`kernels::bench::gram_throughput`).
 pub type Matrix = AVec<f64>;
 
 fn matrix(len: usize) -> Matrix {
