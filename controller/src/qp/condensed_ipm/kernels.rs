@@ -238,6 +238,12 @@ fn store<const R: usize, const N: usize>(
     }
 }
 
+/// The tile shapes the products are instantiated with: `MR`-row tiles of any width, or
+/// `MR_WIDE × NR_WIDE` wide tiles ([`Madd::wide_tile`]) with `MR`-row ones at the end.
+const fn wide_or_narrow<const RB: usize, const N: usize>() -> bool {
+    RB == MR || (RB == MR_WIDE && N == NR_WIDE)
+}
+
 /// `rows` (a multiple of [`MR`]) in blocks of `RB` rows, the last one or ones of `MR`.
 #[inline(always)]
 fn row_blocks<const RB: usize>(rows: usize) -> impl Iterator<Item = (usize, usize)> {
@@ -248,8 +254,8 @@ fn row_blocks<const RB: usize>(rows: usize) -> impl Iterator<Item = (usize, usiz
         .chain((wide..rows).step_by(MR).map(|ci| (ci, MR)))
 }
 
-/// The products' tiles have `RB` rows (a multiple of [`MR`]; [`MR`] rows at the end of a
-/// matrix whose rows are not a multiple of `RB`) and `N` columns. Every entry of the result is
+/// The products' tiles have `RB` rows ([`MR`], or [`MR_WIDE`] with [`MR`] rows at the end of a
+/// matrix whose rows are not a multiple of it) and `N` columns. Every entry of the result is
 /// the same sum, in the same order, whatever `RB`.
 #[inline(always)]
 fn gemm_nt_impl<F: Madd, const RB: usize, const N: usize>(
@@ -265,13 +271,11 @@ fn gemm_nt_impl<F: Madd, const RB: usize, const N: usize>(
     alpha: f64,
     accumulate: bool,
 ) {
+    const { assert!(wide_or_narrow::<RB, N>()) };
     for cj in (0..cols).step_by(N) {
         for (ci, h) in row_blocks::<RB>(rows) {
-            if h == MR_WIDE && N == NR_WIDE {
+            if h == MR_WIDE {
                 let t = F::wide_tile::<false>(a, lda, ci, b, ldb, cj, &[], 0, depth);
-                store(c, ldc, ci, cj, &t, alpha, accumulate);
-            } else if h == RB {
-                let t = tile::<F, false, RB, N>(a, lda, ci, b, ldb, cj, &[], 0, depth);
                 store(c, ldc, ci, cj, &t, alpha, accumulate);
             } else {
                 let t = tile::<F, false, MR, N>(a, lda, ci, b, ldb, cj, &[], 0, depth);
@@ -342,26 +346,22 @@ fn gram_lower_impl<F: Madd, const RB: usize, const N: usize>(
     shape: Staircase,
     cols: Range<usize>,
 ) {
+    const { assert!(wide_or_narrow::<RB, N>()) };
     let end = shape.cols();
     for k0 in (0..end).step_by(KC) {
         let k1 = (k0 + KC).min(end);
         for (ci, h) in row_blocks::<RB>(rows) {
-            if h == RB {
-                let r0 = shape.first_col(ci).max(k0);
-                if r0 < k1 {
-                    for cj in (cols.start..ci.min(cols.end)).step_by(N) {
-                        if RB == MR_WIDE && N == NR_WIDE {
-                            let t = F::wide_tile::<true>(a, lda, ci, a, lda, cj, w, r0, k1);
-                            store(c, ldc, ci, cj - cols.start, &t, 1.0, true);
-                        } else {
-                            let t = tile::<F, true, RB, N>(a, lda, ci, a, lda, cj, w, r0, k1);
-                            store(c, ldc, ci, cj - cols.start, &t, 1.0, true);
-                        }
-                    }
+            let wide = h == MR_WIDE;
+            let r0 = shape.first_col(ci).max(k0);
+            if wide && r0 < k1 {
+                for cj in (cols.start..ci.min(cols.end)).step_by(N) {
+                    let t = F::wide_tile::<true>(a, lda, ci, a, lda, cj, w, r0, k1);
+                    store(c, ldc, ci, cj - cols.start, &t, 1.0, true);
                 }
             }
-            // the diagonal block (all of a block of `MR` rows) by `MR`-row tiles
-            let first = if h == RB { ci } else { 0 };
+            // the diagonal block of a wide row block, or all of an `MR`-row one, by `MR`-row
+            // tiles
+            let first = if wide { ci } else { 0 };
             for cm in (ci..ci + h).step_by(MR) {
                 let r0 = shape.first_col(cm).max(k0);
                 if r0 >= k1 {
