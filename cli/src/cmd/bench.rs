@@ -407,6 +407,11 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
     let point = |f: fn(&Report) -> f64| -> Vec<(f64, f64)> {
         reports.iter().map(|r| (r.samples as f64, f(r))).collect()
     };
+    let y_max = reports
+        .iter()
+        .map(|r| r.tick.max_ms)
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
     let chart = LineChart::new(format!(
         "risk-averse tick against M: N = {}, {}, {} SQP it. a tick, {} thread(s)",
         reports.first().map_or(0, |r| r.horizon),
@@ -416,6 +421,8 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
     ))
     .x_axis("particles M", "-")
     .y_axis("tick", "ms")
+    // latencies: from zero, so that the slope against M reads as it is
+    .y_range(0.0, 1.05 * y_max.max(1e-3))
     .series(Series::new("p50", point(|r| r.tick.p50_ms)).markers())
     .series(Series::new("p99", point(|r| r.tick.p99_ms)).markers())
     .series(
