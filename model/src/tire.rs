@@ -31,6 +31,7 @@ pub struct AxleForce<D> {
 /// At exactly zero slip the derivative of the square root is unbounded, but every force is
 /// `(F_total/σ)·(slip component)` and the ratio's slope times a zero component is zero, so the
 /// exact derivative of the forces is obtained by giving `σ` no derivative there.
+#[inline]
 pub fn total_slip<D: Scalar>(tan_alpha: D, kappa: D) -> D {
     let s2 = tan_alpha * tan_alpha + kappa * kappa;
     if s2.re() > 0.0 { s2.sqrt() } else { D::zero() }
@@ -45,6 +46,7 @@ pub fn sliding_threshold<D: Scalar>(f_max: D, c: f64) -> D {
 ///
 /// For `σ < σ_slip`: `C − C²σ/(3F_max) + C³σ²/(27F_max²)`; beyond: `F_max / σ` (full sliding).
 /// Equals `C` at `σ = 0`; zero when `F_max = 0` (no grip left).
+#[inline]
 pub fn force_per_slip<D: Scalar>(sigma: D, c: f64, f_max: D) -> D {
     if f_max.re() <= 0.0 {
         return D::zero();

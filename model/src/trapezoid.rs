@@ -29,11 +29,13 @@ pub struct NodeLinearization {
 
 impl NodeLinearization {
     /// `∂x'/∂x`, `NX × NX`.
+    #[inline]
     pub fn dx(&self) -> SMatrix<f64, NX, NX> {
         self.jac.fixed_columns::<NX>(0).into_owned()
     }
 
     /// `∂x'/∂u`, `NX × NU`.
+    #[inline]
     pub fn du(&self) -> SMatrix<f64, NX, NU> {
         self.jac.fixed_columns::<NU>(NX).into_owned()
     }
