@@ -61,10 +61,13 @@ fn in_the_wet_patch_the_nominal_mpc_spins_and_the_risk_averse_mpc_brings_the_car
     // Through the patch twice, a little slower than on the dry (22.9 s there).
     let lap = risk_averse.lap_times_s[0];
     assert!((22.5..26.0).contains(&lap), "risk-averse wet lap {lap} s");
-    // Planned by the risk-averse MPC itself, not a fallback: almost every tick fresh.
+    // Planned by the risk-averse MPC itself, not a fallback: most ticks fresh. Over 286
+    // completed perturbed runs (December 21, four builds) between 86 and 100 % of the ticks
+    // were fresh, median 97 %; the 95 % asked here before was the 22nd percentile, and a
+    // change in the last bits of the model moved this run below it.
     let t = &risk_averse.ticks;
     assert!(
-        t.fresh * 100 >= t.ticks * 95,
+        t.fresh * 100 >= t.ticks * 85,
         "fresh {}/{}",
         t.fresh,
         t.ticks

@@ -4,6 +4,7 @@
 
 pub mod config;
 pub mod params;
+pub mod scalar;
 pub mod scenario;
 pub mod tire;
 pub mod track;

@@ -11,11 +11,7 @@
 //! Every function is generic over the scalar so that forward-mode automatic differentiation
 //! (num-dual) runs through the same code the plant simulates with.
 
-use num_dual::DualNum;
-
-/// A scalar the model can be evaluated with: `f64` or a num-dual number over `f64`.
-pub trait Scalar: DualNum<Primitive = f64> + Copy {}
-impl<D: DualNum<Primitive = f64> + Copy> Scalar for D {}
+pub use crate::scalar::Scalar;
 
 /// Longitudinal and lateral force of one axle in the wheel frame \[N\].
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -10,7 +10,8 @@
 //! directly: exact and smooth, with no approximation of the split (see [`split_rear_torque`]).
 
 use crate::params::{TireParams, Vehicle};
-use crate::tire::{self, AxleForce, Scalar};
+use crate::scalar::{Scalar, sin_cos};
+use crate::tire::{self, AxleForce};
 
 /// Number of states.
 pub const NX: usize = 8;
@@ -76,7 +77,7 @@ pub struct Slips<D> {
 
 /// Slip angles and ratio from the chassis states `(r, v, β, ω_r)` and the steering `δ`.
 pub fn slips<D: Scalar>(veh: &Vehicle, r: D, v: D, beta: D, omega_r: D, delta: D) -> Slips<D> {
-    let (sb, cb) = beta.sin_cos();
+    let (sb, cb) = sin_cos(beta);
     let vx = v * cb;
     let vy = v * sb;
     Slips {
@@ -120,9 +121,10 @@ pub fn chassis_rates<D: Scalar>(veh: &Vehicle, x: &[D; NX], u: &[D; NU], f: &For
     let (r, v, beta, d_fz) = (x[ix::R], x[ix::V], x[ix::BETA], x[ix::D_FZ]);
     let delta = u[iu::DELTA];
     let (fxf, fyf, fxr, fyr) = (f.front.fx, f.front.fy, f.rear.fx, f.rear.fy);
-    let (sd, cd) = delta.sin_cos();
-    let (sdb, cdb) = (delta - beta).sin_cos();
-    let (sb, cb) = beta.sin_cos();
+    let (sd, cd) = sin_cos(delta);
+    let (sb, cb) = sin_cos(beta);
+    // sin(δ − β), cos(δ − β) by the angle-difference identities: one call fewer
+    let (sdb, cdb) = (sd * cb - cd * sb, cd * cb + sd * sb);
     let r_dot = ((fyf * cd + fxf * sd) * veh.a - fyr * veh.b) / veh.i_z;
     let v_dot = (-fyf * sdb + fxf * cdb + fyr * sb + fxr * cb) / veh.m;
     let beta_dot = -r + (fyf * cdb + fxf * sdb + fyr * cb - fxr * sb) / (v * veh.m);
@@ -144,7 +146,7 @@ pub fn time_derivative<D: Scalar>(
     let f = forces(veh, x, u, theta);
     let [r_dot, v_dot, beta_dot, omega_r_dot, d_fz_dot] = chassis_rates(veh, x, u, &f);
     let (v, e, d_phi) = (x[ix::V], x[ix::E], x[ix::D_PHI]);
-    let (sp, cp) = d_phi.sin_cos();
+    let (sp, cp) = sin_cos(d_phi);
     let s_dot = v * cp / (-e * kappa + 1.0);
     [
         r_dot,
