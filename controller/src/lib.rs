@@ -3,6 +3,7 @@
 //! the reference it plans against (`reference`).
 
 pub mod analysis;
+pub mod block8;
 pub mod dense;
 pub mod lqr;
 pub mod ocp;

@@ -18,7 +18,9 @@ use model::{ActuatorLimits, NU, NX, TireParams, Vehicle};
 use nalgebra::SMatrix;
 use num_dual::DualSVec64;
 
+use crate::block8;
 use crate::dense::Lu;
+use crate::qp::condensed_ipm::Isa;
 use crate::qp::{
     DynBlock, InitialNode, MatXU, MatXX, MpcQp, NodeRow, QpDims, QpSolution, SetupError, VecU, VecX,
 };
@@ -175,10 +177,13 @@ pub struct Ocp {
     /// Nodes whose linearization and slopes the particle simulation of
     /// [`Ocp::shoot_and_linearize`] left in `nodes` and `slopes`, `[dims.node(i, k)]`.
     fresh: Vec<bool>,
-    /// The chord method's factored iteration matrices at the particles' nodes of the last
-    /// linearization, `[dims.node(i, k)]` (`i ≥ 1`, `k ≥ 1`): every line-search trial of an
-    /// SQP iteration uses the same ones, so they are factored once, in [`Ocp::linearize`].
-    chord_lu: Vec<ChordLu>,
+    /// The chord method's iteration matrices at the particles' nodes of the last
+    /// linearization, inverted, `[dims.node(i, k)]` (`i ≥ 1`, `k ≥ 1`): every line-search
+    /// trial of an SQP iteration uses the same ones, so they are inverted once, in
+    /// [`Ocp::linearize`].
+    chord_inv: Vec<ChordInverse>,
+    /// The instruction set of the chord iterations' `8 × 8` algebra ([`block8`]).
+    isa: Isa,
     /// Nominal states and controls the adhesion rows were linearized at, `[k]`.
     base_x: Vec<[f64; NX]>,
     base_u: Vec<[f64; NU]>,
@@ -186,8 +191,10 @@ pub struct Ocp {
 
 type Dz = DualSVec64<{ NX + NU }>;
 
-/// A factored chord iteration matrix `I − Δs/2 (A − B D K)`.
-type ChordLu = Lu<NX>;
+/// A chord iteration matrix `I − Δs/2 (A − B D K)`, held as its inverse: a chord iteration is then one product with it ([`block8`], in
+/// 512-bit registers where the CPU has them) instead of two triangular solves, which are
+/// chains of dependent operations. `None` when the matrix is singular.
+type ChordInverse = Option<MatXX>;
 
 /// Largest scaled residual [1] at which a particle's interval counts as solved.
 const NEWTON_TOL: f64 = 1e-9;
@@ -214,7 +221,7 @@ struct ParticleSim<'a> {
     /// At a line-search trial, the factored Newton matrices at the nodes of the iterate the
     /// step starts from (`[dims.node(i, k)]`): the chord method's (see
     /// [`Ocp::simulate_trial_particles_on`]).
-    chord: Option<&'a [ChordLu]>,
+    chord: Option<&'a [ChordInverse]>,
     /// At a trial that is of use only below a merit bound, that bound
     /// ([`Ocp::simulate_trial_particles_bounded`]).
     floor: Option<MeritFloor>,
@@ -385,7 +392,8 @@ impl Ocp {
             adhesion: vec![[(0.0, [0.0; NX + NU]); 2]; n + 1],
             slopes: vec![[1.0; NU]; dims.chains() * (n + 1)],
             fresh: vec![false; dims.chains() * (n + 1)],
-            chord_lu: vec![Lu::new(&MatXX::identity()); dims.chains() * (n + 1)],
+            chord_inv: vec![None; dims.chains() * (n + 1)],
+            isa: Isa::detect(),
             base_x: vec![[0.0; NX]; n + 1],
             base_u: vec![[0.0; NU]; n + 1],
             theta,
@@ -583,7 +591,7 @@ impl Ocp {
             reference,
             s0: it.s0,
             ds: self.settings.ds_m,
-            chord: chord.then_some(self.chord_lu.as_slice()),
+            chord: chord.then_some(self.chord_inv.as_slice()),
             floor,
             exceeded: AtomicBool::new(false),
         };
@@ -781,7 +789,7 @@ impl Ocp {
                 c.fresh[k + 1] = true;
                 (&mut c.lin[k + 1], &mut c.slopes[k + 1])
             });
-            let chord = sim.chord.map(|lus| &lus[self.dims.node(i, k + 1)]);
+            let chord = sim.chord.map(|invs| &invs[self.dims.node(i, k + 1)]);
             let solved = match chord {
                 Some(c) if node.is_none() => {
                     // Full Newton restarts from the predictor, not from where the chord
@@ -943,17 +951,24 @@ impl Ocp {
     }
 
     /// The chord method's iteration matrix `I − Δs/2 (A − B D K)` of particle `i` at node
-    /// `k` for its node linearization `lin` and saturation slopes `slope`, factored.
-    fn chord_lu(&self, i: usize, k: usize, lin: &NodeLinearization, slope: &[f64; NU]) -> ChordLu {
+    /// `k` for its node linearization `lin` and saturation slopes `slope`, inverted (`None`
+    /// if it is singular or its inverse not finite).
+    fn chord_inv(
+        &self,
+        i: usize,
+        k: usize,
+        lin: &NodeLinearization,
+        slope: &[f64; NU],
+    ) -> ChordInverse {
         let h = 0.5 * self.settings.ds_m;
         let d = nalgebra::Matrix3::from_diagonal(&VecU::from(*slope));
         let jac = MatXX::identity() - (lin.dx() - lin.du() * d * self.gain(i, k)) * h;
-        Lu::new(&jac)
+        block8::inverse(self.isa, &jac).filter(|m| m.iter().all(|v| v.is_finite()))
     }
 
     /// Solve particle `i`'s interval `k` as [`Ocp::solve_interval`] does, by the chord
-    /// method from `start` (the interval evaluated at the guess in `x`) with the factored
-    /// iteration matrix `lu` ([`Ocp::chord_lu`] at a node linearization near the solution).
+    /// method from `start` (the interval evaluated at the guess in `x`) with the inverted
+    /// iteration matrix `inv` ([`Ocp::chord_inv`] at a node linearization near the solution).
     /// Returns `None` as soon as an iteration shrinks the residual by less than the factor
     /// `RATE`, or after `ITERATIONS`: the caller then solves the interval by full Newton.
     #[allow(clippy::too_many_arguments)]
@@ -966,7 +981,7 @@ impl Ocp {
         xp_k: &[f64; NX],
         x: &mut [f64; NX],
         kappa: f64,
-        lu: &ChordLu,
+        inv: &ChordInverse,
         start: IntervalEval,
     ) -> Option<[f64; NX]> {
         const ITERATIONS: usize = 12;
@@ -981,7 +996,7 @@ impl Ocp {
             if !e.worst.is_finite() {
                 return None;
             }
-            let step = lu.solve(&e.f)?;
+            let step = block8::mul(self.isa, inv.as_ref()?, &e.f);
             let x0 = *x;
             *x = std::array::from_fn(|r| x0[r] - step[r]);
             let next = self.interval_eval(i, k, sim, x_k, xp_k, x, kappa);
@@ -1099,7 +1114,7 @@ impl Ocp {
         let mut nodes = std::mem::take(&mut self.nodes);
         let mut slopes = std::mem::take(&mut self.slopes);
         let mut fresh = std::mem::take(&mut self.fresh);
-        let mut lus = std::mem::take(&mut self.chord_lu);
+        let mut invs = std::mem::take(&mut self.chord_inv);
         let this = &*self;
         match worker {
             Some(w) if m >= 2 => {
@@ -1108,7 +1123,7 @@ impl Ocp {
                 let (na, nb) = nodes.split_at_mut(c * n1);
                 let (sa, sb) = slopes.split_at_mut(c * n1);
                 let (fa, fb) = fresh.split_at_mut(c * n1);
-                let (la, lb) = lus.split_at_mut(c * n1);
+                let (la, lb) = invs.split_at_mut(c * n1);
                 let (da, db) = qp.dynamics.split_at_mut(c * n);
                 w.join(
                     || this.linearize_chains(it, c..m + 1, (nb, sb, fb), lb, db),
@@ -1119,14 +1134,14 @@ impl Ocp {
                 it,
                 0..m + 1,
                 (&mut nodes, &mut slopes, &mut fresh),
-                &mut lus,
+                &mut invs,
                 &mut qp.dynamics,
             ),
         }
         self.nodes = nodes;
         self.slopes = slopes;
         self.fresh = fresh;
-        self.chord_lu = lus;
+        self.chord_inv = invs;
         self.fill_cost(it, qp);
         self.fill_bounds(it, qp);
         self.fill_cvar(it, qp);
@@ -1149,7 +1164,7 @@ impl Ocp {
         it: &Iterate,
         range: std::ops::Range<usize>,
         cache: CacheSlices<'_>,
-        chord_lu: &mut [ChordLu],
+        chord_inv: &mut [ChordInverse],
         blocks: &mut [DynBlock],
     ) {
         let n = self.dims.horizon;
@@ -1170,7 +1185,7 @@ impl Ocp {
                     );
                 }
                 if i > 0 && k > 0 {
-                    chord_lu[l] = self.chord_lu(i, k, &nodes[l], &slopes[l]);
+                    chord_inv[l] = self.chord_inv(i, k, &nodes[l], &slopes[l]);
                 }
             }
         }

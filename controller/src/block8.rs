@@ -1,0 +1,319 @@
+//! Condensing's `8 × 8` block algebra (`NX = 8` rows): the products `C⁻¹A`, `C⁻¹B`, … and
+//! the inverses of the `C` blocks, one 512-bit register per column of eight `f64`.
+//!
+//! On [`Isa::Avx512`] a block column is one register: a product is a chain of fused
+//! multiply–adds per output column, and the inverse is Gauss–Jordan elimination with partial
+//! pivoting on the sixteen columns of `[C | I]`, a row operation being one multiply–add per
+//! column. These round differently from [`dense`]'s nalgebra-identical loops (fused
+//! multiply–adds; Gauss–Jordan instead of LU and two triangular solves), within a few ulps
+//! of them on the condensed QP's blocks (tests below); docs/mpc-log.md, "Condensing's
+//! blocks in 512-bit registers", has what that changes. The other instruction sets use
+//! [`dense`] and keep nalgebra's bits.
+
+use nalgebra::SMatrix;
+
+use crate::dense;
+use crate::qp::MatXX;
+use crate::qp::condensed_ipm::Isa;
+
+/// Rows of every block: the state dimension.
+const R: usize = 8;
+
+/// `A B` for an `8 × 8` `A` and an `8 × C` `B`.
+#[inline]
+pub fn mul<const C: usize>(isa: Isa, a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatrix<f64, R, C> {
+    #[cfg(target_arch = "x86_64")]
+    if isa == Isa::Avx512 {
+        // SAFETY: `Isa::Avx512` is only ever detected on CPUs with AVX-512F.
+        return unsafe { avx512::mul(a, b) };
+    }
+    let _ = isa;
+    dense::mul(a, b)
+}
+
+/// `A⁻¹`, or `None` if a pivot is zero (partial pivoting: the largest magnitude in the
+/// column, the first such row on ties).
+#[inline]
+pub fn inverse(isa: Isa, a: &MatXX) -> Option<MatXX> {
+    #[cfg(target_arch = "x86_64")]
+    if isa == Isa::Avx512 {
+        // SAFETY: as in `mul`.
+        return unsafe { avx512::inverse(a) };
+    }
+    let _ = isa;
+    dense::inverse(a)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::{
+        __m512d, _CMP_EQ_OQ, _mm512_abs_pd, _mm512_add_pd, _mm512_cmp_pd_mask, _mm512_div_pd,
+        _mm512_fmadd_pd, _mm512_fnmadd_pd, _mm512_loadu_pd, _mm512_mask_blend_pd,
+        _mm512_mask_mov_epi64, _mm512_mul_pd, _mm512_permutexvar_pd, _mm512_reduce_max_pd,
+        _mm512_set_epi64, _mm512_set1_epi64, _mm512_set1_pd, _mm512_setzero_pd, _mm512_storeu_pd,
+        _mm512_sub_pd,
+    };
+
+    use nalgebra::{ArrayStorage, SMatrix};
+
+    use super::R;
+    use crate::qp::MatXX;
+
+    /// The columns of a column-major block, one register each.
+    #[target_feature(enable = "avx512f")]
+    fn load<const C: usize>(m: &[[f64; R]; C]) -> [__m512d; C] {
+        let mut v = [_mm512_setzero_pd(); C];
+        for (v, col) in v.iter_mut().zip(m) {
+            // SAFETY: eight `f64` in a row; unaligned loads are allowed.
+            *v = unsafe { _mm512_loadu_pd(col.as_ptr()) };
+        }
+        v
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn store<const C: usize>(v: &[__m512d; C]) -> SMatrix<f64, R, C> {
+        let mut m = [[0.0; R]; C];
+        for (col, v) in m.iter_mut().zip(v) {
+            // SAFETY: as in `load`.
+            unsafe { _mm512_storeu_pd(col.as_mut_ptr(), *v) };
+        }
+        SMatrix::from_data(ArrayStorage(m))
+    }
+
+    /// [`super::mul`]: output column `c` is `Σ_k A_k b_kc`, two chains of fused
+    /// multiply–adds (even and odd `k`) added at the end.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn mul<const C: usize>(a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatrix<f64, R, C> {
+        let ac = load(&a.data.0);
+        let mut out = [_mm512_setzero_pd(); C];
+        for (o, bc) in out.iter_mut().zip(&b.data.0) {
+            let mut even = _mm512_mul_pd(ac[0], _mm512_set1_pd(bc[0]));
+            let mut odd = _mm512_mul_pd(ac[1], _mm512_set1_pd(bc[1]));
+            for k in (2..R).step_by(2) {
+                even = _mm512_fmadd_pd(ac[k], _mm512_set1_pd(bc[k]), even);
+                odd = _mm512_fmadd_pd(ac[k + 1], _mm512_set1_pd(bc[k + 1]), odd);
+            }
+            *o = _mm512_add_pd(even, odd);
+        }
+        store(&out)
+    }
+
+    /// [`super::inverse`] by Gauss–Jordan elimination on `[A | I]`, row `r` in lane `r` of
+    /// every column's register. The eight steps are instances of [`gauss_jordan_step`], so
+    /// every index is a constant and the sixteen columns stay in registers.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn inverse(a: &MatXX) -> Option<MatXX> {
+        let mut m = load(&a.data.0);
+        let mut x = load(&MatXX::identity().data.0);
+        let done = gauss_jordan_step::<0>(&mut m, &mut x)
+            && gauss_jordan_step::<1>(&mut m, &mut x)
+            && gauss_jordan_step::<2>(&mut m, &mut x)
+            && gauss_jordan_step::<3>(&mut m, &mut x)
+            && gauss_jordan_step::<4>(&mut m, &mut x)
+            && gauss_jordan_step::<5>(&mut m, &mut x)
+            && gauss_jordan_step::<6>(&mut m, &mut x)
+            && gauss_jordan_step::<7>(&mut m, &mut x);
+        done.then(|| store(&x))
+    }
+
+    /// Step `I`: pivot on column `I` of `m`, the first row `r ≥ I` of largest magnitude, and
+    /// eliminate it from every other row of `[m | x]`. `false` if the pivot is zero (or NaN).
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn gauss_jordan_step<const I: usize>(m: &mut [__m512d; R], x: &mut [__m512d; R]) -> bool {
+        let below = !((1u16 << I) - 1) as u8;
+        let mag = _mm512_mask_blend_pd(below, _mm512_set1_pd(-1.0), _mm512_abs_pd(m[I]));
+        let best = _mm512_reduce_max_pd(mag);
+        let at = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(mag, _mm512_set1_pd(best)) & below;
+        // a NaN `best` matches no lane
+        if best <= 0.0 || at == 0 {
+            return false;
+        }
+        let r = at.trailing_zeros() as usize;
+        if r != I {
+            // swap rows `I` and `r` in every column not yet reduced
+            let lanes = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+            let swap = _mm512_mask_mov_epi64(
+                _mm512_mask_mov_epi64(lanes, 1 << I, _mm512_set1_epi64(r as i64)),
+                1 << r,
+                _mm512_set1_epi64(I as i64),
+            );
+            for c in I..R {
+                m[c] = _mm512_permutexvar_pd(swap, m[c]);
+            }
+            for v in x.iter_mut() {
+                *v = _mm512_permutexvar_pd(swap, *v);
+            }
+        }
+        // Row `I` over the pivot `p`, and from every other row `r` its multiple `m_rI` of
+        // it: with `g_r = m_rI / p` (r ≠ I) and `g_I = (p − 1) / p`, `v − g v_I` does both
+        // in one multiply–add per column. Column `I` itself becomes `e_I` and is not read
+        // again.
+        let pick = _mm512_set1_epi64(I as i64);
+        let p = _mm512_permutexvar_pd(pick, m[I]);
+        let f = _mm512_mask_blend_pd(1 << I, m[I], _mm512_sub_pd(p, _mm512_set1_pd(1.0)));
+        let g = _mm512_div_pd(f, p);
+        for c in I + 1..R {
+            m[c] = _mm512_fnmadd_pd(g, _mm512_permutexvar_pd(pick, m[c]), m[c]);
+        }
+        for v in x.iter_mut() {
+            *v = _mm512_fnmadd_pd(g, _mm512_permutexvar_pd(pick, *v), *v);
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+
+    fn isas() -> Vec<Isa> {
+        [Isa::Portable, Isa::Avx2Fma, Isa::Avx512]
+            .into_iter()
+            .filter(|i| i.available())
+            .collect()
+    }
+
+    /// Blocks like condensing's `C = ∂f/∂x_{k+1}` (near the identity), dense ones, ones
+    /// that need row swaps at every step, and badly scaled ones.
+    fn blocks(rng: &mut StdRng) -> Vec<MatXX> {
+        let mut out = Vec::new();
+        for _ in 0..300 {
+            let dense = MatXX::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            out.push(MatXX::identity() + dense * 0.2);
+            out.push(dense);
+            out.push(MatXX::from_fn(|r, c| {
+                if r <= c {
+                    1e-6 * dense[(r, c)]
+                } else {
+                    dense[(r, c)]
+                }
+            }));
+            let scale = MatXX::from_fn(|r, _| 10f64.powi(r as i32 - 4));
+            out.push((MatXX::identity() + dense * 0.3).component_mul(&scale));
+        }
+        out
+    }
+
+    #[test]
+    fn products_agree_with_nalgebra() {
+        let mut rng = StdRng::seed_from_u64(3);
+        for a in blocks(&mut rng) {
+            let b8 = MatXX::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let b3 = SMatrix::<f64, 8, 3>::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let b1 = SMatrix::<f64, 8, 1>::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            for isa in isas() {
+                // each entry within a few ulps of the largest term of its sum
+                let tol = |r: usize, b: &[f64]| {
+                    8.0 * f64::EPSILON * (0..8).map(|k| (a[(r, k)] * b[k]).abs()).sum::<f64>()
+                };
+                let (p8, p3, p1) = (mul(isa, &a, &b8), mul(isa, &a, &b3), mul(isa, &a, &b1));
+                let (e8, e3, e1) = (a * b8, a * b3, a * b1);
+                for c in 0..8 {
+                    let bc: Vec<f64> = b8.column(c).iter().copied().collect();
+                    for r in 0..8 {
+                        assert!((p8[(r, c)] - e8[(r, c)]).abs() <= tol(r, &bc), "{isa:?}");
+                        if c < 3 {
+                            let bc: Vec<f64> = b3.column(c).iter().copied().collect();
+                            assert!((p3[(r, c)] - e3[(r, c)]).abs() <= tol(r, &bc));
+                        }
+                        if c < 1 {
+                            let bc: Vec<f64> = b1.iter().copied().collect();
+                            assert!((p1[(r, c)] - e1[(r, c)]).abs() <= tol(r, &bc));
+                        }
+                    }
+                }
+                if isa == Isa::Portable {
+                    assert_eq!(p8, e8, "the portable product is nalgebra's, bit for bit");
+                }
+            }
+        }
+    }
+
+    /// `A A⁻¹ = I` to the accuracy the condition number allows, and within that of
+    /// nalgebra's inverse.
+    #[test]
+    fn inverses_agree_with_nalgebra() {
+        let mut rng = StdRng::seed_from_u64(4);
+        for a in blocks(&mut rng) {
+            let expected = a.try_inverse().expect("the test blocks are invertible");
+            let cond = a.norm() * expected.norm();
+            for isa in isas() {
+                let inv = inverse(isa, &a).expect("invertible");
+                let residual = (a * inv - MatXX::identity()).amax();
+                assert!(
+                    residual <= 1e-13 * cond,
+                    "{isa:?}: ‖A A⁻¹ − I‖ = {residual:e}"
+                );
+                let err = (inv - expected).amax() / expected.amax();
+                assert!(err <= 1e-14 * cond, "{isa:?}: relative difference {err:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn singular_and_nan_blocks_have_no_inverse() {
+        let mut rng = StdRng::seed_from_u64(5);
+        for isa in isas() {
+            for c in 0..8 {
+                let mut a = MatXX::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                a.set_column(c, &nalgebra::SVector::zeros());
+                assert_eq!(inverse(isa, &a), None, "{isa:?}, zero column {c}");
+                let mut b = MatXX::identity();
+                b[(c, c)] = f64::NAN;
+                assert!(
+                    inverse(isa, &b).is_none_or(|m| m.iter().any(|v| !v.is_finite())),
+                    "{isa:?}: a NaN block must not give a finite inverse"
+                );
+            }
+        }
+    }
+}
+
+/// Timing against `dense` on condensing-like blocks, in ns per call (not a test of speed:
+/// `cargo test --release -p controller --lib block8_timing -- --ignored --nocapture`).
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use std::hint::black_box;
+    use std::time::Instant;
+
+    #[test]
+    #[ignore]
+    fn block8_timing() {
+        let isa = Isa::detect();
+        let mats: Vec<MatXX> = (0..512)
+            .map(|i| {
+                MatXX::identity()
+                    + MatXX::from_fn(|r, c| {
+                        0.1 * (((i * 31 + r * 7 + c * 3) % 17) as f64 - 8.0) / 8.0
+                    })
+            })
+            .collect();
+        let v = nalgebra::SVector::<f64, 8>::from_fn(|r, _| r as f64 - 3.5);
+        for _ in 0..3 {
+            let time = |f: &dyn Fn(&MatXX) -> f64| {
+                let t = Instant::now();
+                let mut acc = 0.0;
+                for _ in 0..200 {
+                    for m in &mats {
+                        acc += f(black_box(m));
+                    }
+                }
+                black_box(acc);
+                t.elapsed().as_secs_f64() * 1e9 / (200.0 * mats.len() as f64)
+            };
+            let inv_d = time(&|m| dense::inverse(m).unwrap()[(3, 4)]);
+            let inv_b = time(&|m| inverse(isa, m).unwrap()[(3, 4)]);
+            let lu = time(&|m| dense::Lu::new(m).solve(&v).unwrap()[3]);
+            let inv_mv = time(&|m| mul(isa, &inverse(isa, m).unwrap(), &v)[3]);
+            let mul_d = time(&|m| dense::mul(m, m)[(3, 4)]);
+            let mul_b = time(&|m| mul(isa, m, m)[(3, 4)]);
+            println!(
+                "{isa:?}: inverse dense {inv_d:.1} / block8 {inv_b:.1}; LU + solve {lu:.1}, \
+                 inverse + product {inv_mv:.1}; 8 × 8 product dense {mul_d:.1} / block8 {mul_b:.1} ns"
+            );
+        }
+    }
+}
