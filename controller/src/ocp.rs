@@ -191,9 +191,10 @@ pub struct Ocp {
 
 type Dz = DualSVec64<{ NX + NU }>;
 
-/// A chord iteration matrix `I − Δs/2 (A − B D K)`, held as its inverse: a chord iteration is then one product with it ([`block8`], in
-/// 512-bit registers where the CPU has them) instead of two triangular solves, which are
-/// chains of dependent operations. `None` when the matrix is singular.
+/// A chord iteration matrix `I − Δs/2 (A − B D K)`, held as its inverse: a chord iteration
+/// is then one product with it ([`block8`], in 512-bit registers where the CPU has them)
+/// instead of two triangular solves, which are chains of dependent operations. `None` when
+/// the matrix is singular.
 type ChordInverse = Option<MatXX>;
 
 /// Largest scaled residual [1] at which a particle's interval counts as solved.
@@ -218,7 +219,7 @@ struct ParticleSim<'a> {
     reference: &'a Reference,
     s0: f64,
     ds: f64,
-    /// At a line-search trial, the factored Newton matrices at the nodes of the iterate the
+    /// At a line-search trial, the inverted Newton matrices at the nodes of the iterate the
     /// step starts from (`[dims.node(i, k)]`): the chord method's (see
     /// [`Ocp::simulate_trial_particles_on`]).
     chord: Option<&'a [ChordInverse]>,
@@ -528,9 +529,10 @@ impl Ocp {
     /// iterate this assembler was last linearized at. Each interval is solved by the chord
     /// method first: Newton with the iteration matrix of the linearization (the trial is a
     /// fraction of a QP step away from it), which needs no derivatives and no factorization
-    /// (the linearization factored its matrices, once for all the trials). Where the chord
+    /// (the linearization inverted its matrices, once for all the trials). Where the chord
     /// iteration does not contract (a particle that starts to slide), the interval is solved
-    /// by full Newton from the same predictor instead. Both stop at the same residual tolerance, so the trajectories agree with
+    /// by full Newton from the same predictor instead. Both stop at the same residual
+    /// tolerance, so the trajectories agree with
     /// [`Ocp::simulate_particles_on`]'s to that tolerance, amplified by the particles' own
     /// sensitivity (docs/mpc-log.md, "The line search's trials").
     pub fn simulate_trial_particles_on(
