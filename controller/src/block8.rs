@@ -1,14 +1,16 @@
-//! Condensing's `8 × 8` block algebra (`NX = 8` rows): the products `C⁻¹A`, `C⁻¹B`, … and
-//! the inverses of the `C` blocks, one 512-bit register per column of eight `f64`.
+//! `8 × 8` block algebra (`NX = 8` rows) in 512-bit registers, one register per column of
+//! eight `f64`: the inverse of the chord method's iteration matrices and the product of a
+//! chord iteration ([`crate::ocp`]).
 //!
-//! On [`Isa::Avx512`] a block column is one register: a product is a chain of fused
-//! multiply–adds per output column, and the inverse is Gauss–Jordan elimination with partial
-//! pivoting on the sixteen columns of `[C | I]`, a row operation being one multiply–add per
-//! column. These round differently from [`dense`]'s nalgebra-identical loops (fused
-//! multiply–adds; Gauss–Jordan instead of LU and two triangular solves), within a few ulps
-//! of them on the condensed QP's blocks (tests below); docs/mpc-log.md, "Condensing's
-//! blocks in 512-bit registers", has what that changes. The other instruction sets use
-//! [`dense`] and keep nalgebra's bits.
+//! On [`Isa::Avx512`] a product is a chain of fused multiply–adds per output column, and the
+//! inverse is Gauss–Jordan elimination with partial pivoting on the sixteen columns of
+//! `[A | I]`, a row operation being one multiply–add per column. These round differently
+//! from [`dense`]'s nalgebra-identical loops (fused multiply–adds; Gauss–Jordan instead of
+//! LU and two triangular solves); the tests below hold them within a few ulps of nalgebra.
+//! The other instruction sets use [`dense`] and keep nalgebra's bits. A chord iteration
+//! evaluates its residual exactly, so the inverse's rounding can only change how fast it
+//! converges, not what it converges to. docs/mpc-log.md, "The chord iterations in 512-bit
+//! registers", has the measurements, and why condensing does not use these yet.
 
 use nalgebra::SMatrix;
 
@@ -175,8 +177,8 @@ mod tests {
             .collect()
     }
 
-    /// Blocks like condensing's `C = ∂f/∂x_{k+1}` (near the identity), dense ones, ones
-    /// that need row swaps at every step, and badly scaled ones.
+    /// Blocks like the chord matrices `I − Δs/2 (A − B D K)` (near the identity), dense
+    /// ones, ones that need row swaps at every step, and badly scaled ones.
     fn blocks(rng: &mut StdRng) -> Vec<MatXX> {
         let mut out = Vec::new();
         for _ in 0..300 {
@@ -271,7 +273,7 @@ mod tests {
     }
 }
 
-/// Timing against `dense` on condensing-like blocks, in ns per call (not a test of speed:
+/// Timing against `dense` on blocks near the identity, in ns per call (not a test of speed:
 /// `cargo test --release -p controller --lib block8_timing -- --ignored --nocapture`).
 #[cfg(test)]
 mod timing {

@@ -1,7 +1,7 @@
 //! Dense kernels on the small fixed-size matrices of the per-interval hot loops: LU
 //! factorization with partial pivoting (the particles' `8 × 8` Newton matrices), the inverse
-//! (the nominal chain's `C` blocks in condensing) and products, and the portable fallback of
-//! [`crate::block8`], which does the particles' blocks in 512-bit registers.
+//! (the `C` blocks condensing eliminates) and products, and the portable fallback of
+//! [`crate::block8`], which does the chord iterations' blocks in 512-bit registers.
 //!
 //! nalgebra's versions are generic over views and dimensions, and on `8 × 8` matrices spend
 //! much of their time outside the arithmetic (about a tenth of a risk-averse tick went to

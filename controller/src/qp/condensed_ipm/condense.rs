@@ -24,7 +24,6 @@ use aligned_vec::AVec;
 
 use super::kernels::{self, gemm_nt, gram_lower};
 use super::workspace::IpmWorkspace;
-use crate::block8;
 use crate::dense::{self, mul};
 use crate::qp::{MatXU, MatXX, MpcQp, VecX};
 use crate::worker::Worker;
@@ -56,9 +55,8 @@ pub fn condense_in_place(
     Ok(())
 }
 
-/// An inverse of a `C` block, if there is one and it is finite.
-fn finite(inv: Option<MatXX>) -> Result<MatXX, SingularDynamics> {
-    let inv = inv.ok_or(SingularDynamics)?;
+fn inverse(c: &MatXX) -> Result<MatXX, SingularDynamics> {
+    let inv = dense::inverse(c).ok_or(SingularDynamics)?;
     if inv.iter().all(|v| v.is_finite()) {
         Ok(inv)
     } else {
@@ -131,7 +129,7 @@ fn nominal_chain(
     ws.c_nom[0] = VecX::zeros();
     for k in 0..l.n {
         let b = &qp.dynamics[d.interval(0, k)];
-        let c_inv = finite(dense::inverse(&(b.c + b.dn)))?;
+        let c_inv = inverse(&(b.c + b.dn))?;
         let p = -mul(&c_inv, &(b.a + b.bn));
         let bu = -mul(&c_inv, &b.b);
         let du = -mul(&c_inv, &b.d);
@@ -296,23 +294,20 @@ fn particle_chain(
     ws.c_part[0] = VecX::zeros();
     for k in 0..l.n {
         let b = &qp.dynamics[d.interval(i, k)];
-        // In 512-bit registers where the CPU has them (`block8`): condensing's largest cost
-        // outside the Grams. The nominal chain keeps `dense`'s bits, so that the nominal
-        // MPC's plans are the ones it was validated with.
-        let isa = ws.isa;
-        let c_inv = finite(block8::inverse(isa, &b.c))?;
+        let c_inv = inverse(&b.c)?;
         ws.c_inv[d.interval(i, k)] = c_inv;
-        let p = -block8::mul(isa, &c_inv, &b.a);
-        let q = -block8::mul(isa, &c_inv, &b.bn);
-        let r = -block8::mul(isa, &c_inv, &b.dn);
+        // `dense::mul` is nalgebra's `*` bit for bit, without its overhead on 8 × 8
+        let p = -mul(&c_inv, &b.a);
+        let q = -mul(&c_inv, &b.bn);
+        let r = -mul(&c_inv, &b.dn);
         // x̄_{k+1} folded in: the nominal enters through x̄_k and ū only
-        let q_full: MatXX = q + block8::mul(isa, &r, &ws.p_nom[k]);
-        let bu: MatXU = -block8::mul(isa, &c_inv, &b.b) + block8::mul(isa, &r, &ws.bu_nom[k]);
-        let du: MatXU = -block8::mul(isa, &c_inv, &b.d) + block8::mul(isa, &r, &ws.du_nom[k]);
-        ws.c_part[k + 1] = block8::mul(isa, &p, &ws.c_part[k])
-            + block8::mul(isa, &q, &ws.c_nom[k])
-            + block8::mul(isa, &r, &ws.c_nom[k + 1])
-            + block8::mul(isa, &c_inv, &b.rhs);
+        let q_full: MatXX = q + mul(&r, &ws.p_nom[k]);
+        let bu: MatXU = -mul(&c_inv, &b.b) + mul(&r, &ws.bu_nom[k]);
+        let du: MatXU = -mul(&c_inv, &b.d) + mul(&r, &ws.du_nom[k]);
+        ws.c_part[k + 1] = mul(&p, &ws.c_part[k])
+            + mul(&q, &ws.c_nom[k])
+            + mul(&r, &ws.c_nom[k + 1])
+            + mul(&c_inv, &b.rhs);
         if k > 0 {
             propagate(ws.isa, &mut ws.s_part, ld, k, &p);
             if q_full.iter().any(|v| *v != 0.0) {
