@@ -21,12 +21,14 @@ use crate::qp::condensed_ipm::Isa;
 /// Rows of every block: the state dimension.
 const R: usize = 8;
 
-/// `A B` for an `8 × 8` `A` and an `8 × C` `B`.
+/// `A B` for an `8 × 8` `A` and an `8 × C` `B`, in 512-bit registers if `isa` is
+/// [`Isa::Avx512`] and the CPU has it, else by [`dense::mul`].
 #[inline]
 pub fn mul<const C: usize>(isa: Isa, a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatrix<f64, R, C> {
     #[cfg(target_arch = "x86_64")]
-    if isa == Isa::Avx512 {
-        // SAFETY: `Isa::Avx512` is only ever detected on CPUs with AVX-512F.
+    if isa == Isa::Avx512 && std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F (checked: `isa` is the caller's word only; the check
+        // is a cached load).
         return unsafe { avx512::mul(a, b) };
     }
     let _ = isa;
@@ -34,11 +36,11 @@ pub fn mul<const C: usize>(isa: Isa, a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatr
 }
 
 /// `A⁻¹`, or `None` if a pivot is zero (partial pivoting: the largest magnitude in the
-/// column, the first such row on ties).
+/// column, the first such row on ties); on other instruction sets [`dense::inverse`].
 #[inline]
 pub fn inverse(isa: Isa, a: &MatXX) -> Option<MatXX> {
     #[cfg(target_arch = "x86_64")]
-    if isa == Isa::Avx512 {
+    if isa == Isa::Avx512 && std::is_x86_feature_detected!("avx512f") {
         // SAFETY: as in `mul`.
         return unsafe { avx512::inverse(a) };
     }
