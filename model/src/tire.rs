@@ -11,7 +11,7 @@
 //! Every function is generic over the scalar so that forward-mode automatic differentiation
 //! (num-dual) runs through the same code the plant simulates with.
 
-pub use crate::scalar::Scalar;
+use crate::scalar::Scalar;
 
 /// Longitudinal and lateral force of one axle in the wheel frame \[N\].
 #[derive(Clone, Copy, Debug, PartialEq)]

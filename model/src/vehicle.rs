@@ -77,7 +77,19 @@ pub struct Slips<D> {
 
 /// Slip angles and ratio from the chassis states `(r, v, β, ω_r)` and the steering `δ`.
 pub fn slips<D: Scalar>(veh: &Vehicle, r: D, v: D, beta: D, omega_r: D, delta: D) -> Slips<D> {
-    let (sb, cb) = sin_cos(beta);
+    slips_at(veh, r, v, sin_cos(beta), omega_r, delta)
+}
+
+/// [`slips`] with `(sin β, cos β)` given: [`time_derivative`] shares them with the chassis
+/// rates (a call of `libm`'s `sincos` is opaque to the optimizer, which cannot merge two).
+fn slips_at<D: Scalar>(
+    veh: &Vehicle,
+    r: D,
+    v: D,
+    (sb, cb): (D, D),
+    omega_r: D,
+    delta: D,
+) -> Slips<D> {
     let vx = v * cb;
     let vy = v * sb;
     Slips {
@@ -94,11 +106,22 @@ pub fn axle_loads<D: Scalar>(veh: &Vehicle, d_fz: D) -> (D, D) {
 
 /// Tire forces at chassis state `x` (only `r, v, β, ω_r, ΔF_z` are read) and control `u`.
 pub fn forces<D: Scalar>(veh: &Vehicle, x: &[D; NX], u: &[D; NU], theta: &TireParams) -> Forces<D> {
-    let s = slips(
+    forces_at(veh, x, u, theta, sin_cos(x[ix::BETA]))
+}
+
+/// [`forces`] with `(sin β, cos β)` given (see [`slips_at`]).
+fn forces_at<D: Scalar>(
+    veh: &Vehicle,
+    x: &[D; NX],
+    u: &[D; NU],
+    theta: &TireParams,
+    beta_sc: (D, D),
+) -> Forces<D> {
+    let s = slips_at(
         veh,
         x[ix::R],
         x[ix::V],
-        x[ix::BETA],
+        beta_sc,
         x[ix::OMEGA_R],
         u[iu::DELTA],
     );
@@ -118,11 +141,21 @@ pub fn forces<D: Scalar>(veh: &Vehicle, x: &[D; NX], u: &[D; NU], theta: &TirePa
 
 /// Rates of the chassis states `(ṙ, v̇, β̇, ω̇_r, ΔḞ_z)` given the tire forces.
 pub fn chassis_rates<D: Scalar>(veh: &Vehicle, x: &[D; NX], u: &[D; NU], f: &Forces<D>) -> [D; 5] {
-    let (r, v, beta, d_fz) = (x[ix::R], x[ix::V], x[ix::BETA], x[ix::D_FZ]);
+    chassis_rates_at(veh, x, u, f, sin_cos(x[ix::BETA]))
+}
+
+/// [`chassis_rates`] with `(sin β, cos β)` given (see [`slips_at`]).
+fn chassis_rates_at<D: Scalar>(
+    veh: &Vehicle,
+    x: &[D; NX],
+    u: &[D; NU],
+    f: &Forces<D>,
+    (sb, cb): (D, D),
+) -> [D; 5] {
+    let (r, v, d_fz) = (x[ix::R], x[ix::V], x[ix::D_FZ]);
     let delta = u[iu::DELTA];
     let (fxf, fyf, fxr, fyr) = (f.front.fx, f.front.fy, f.rear.fx, f.rear.fy);
     let (sd, cd) = sin_cos(delta);
-    let (sb, cb) = sin_cos(beta);
     // sin(δ − β), cos(δ − β) by the angle-difference identities: one call fewer
     let (sdb, cdb) = (sd * cb - cd * sb, cd * cb + sd * sb);
     let r_dot = ((fyf * cd + fxf * sd) * veh.a - fyr * veh.b) / veh.i_z;
@@ -143,8 +176,9 @@ pub fn time_derivative<D: Scalar>(
     theta: &TireParams,
     kappa: f64,
 ) -> [D; NX] {
-    let f = forces(veh, x, u, theta);
-    let [r_dot, v_dot, beta_dot, omega_r_dot, d_fz_dot] = chassis_rates(veh, x, u, &f);
+    let beta_sc = sin_cos(x[ix::BETA]);
+    let f = forces_at(veh, x, u, theta, beta_sc);
+    let [r_dot, v_dot, beta_dot, omega_r_dot, d_fz_dot] = chassis_rates_at(veh, x, u, &f, beta_sc);
     let (v, e, d_phi) = (x[ix::V], x[ix::E], x[ix::D_PHI]);
     let (sp, cp) = sin_cos(d_phi);
     let s_dot = v * cp / (-e * kappa + 1.0);
