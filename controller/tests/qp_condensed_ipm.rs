@@ -228,6 +228,46 @@ fn random_structured_qps_match_clarabel() {
     assert!(active > 1000, "only {active} active rows");
 }
 
+/// `Solved` means the full-space KKT conditions hold, not only the condensed QP's: on long
+/// chains the condensed terms reach `1e4`–`1e5` times the full space's, and the condensed
+/// tolerance alone then admits a full-space stationarity far above `tol_full_space`. Such
+/// iterates are caught (the rejection count shows it happens here) and go on or end
+/// `AlmostSolved`, which still must be a good solution.
+#[test]
+fn solved_means_stationary_in_the_full_space() {
+    let settings = CondensedIpmSettings::default();
+    let tol = settings.tol_feas.max(settings.tol_full_space);
+    let (mut rejected, mut solved) = (0, 0);
+    let mut seed = 5000;
+    for m in [1, 3, 10] {
+        for n in [20, 32] {
+            let d = dims(n, m, 2);
+            let mut ours = CondensedIpm::setup(&d, &settings).unwrap();
+            for _ in 0..12 {
+                seed += 1;
+                let (qp, _) = random_qp(&mut rng(seed), d, &Shape::default());
+                let mut sol = QpSolution::new(&d);
+                let status = ours.solve(&qp, &mut sol);
+                let rel = kkt::relative_residuals(&qp, &sol);
+                rejected += u32::from(ours.stats().full_space_rejections > 0);
+                match status {
+                    QpStatus::Solved => {
+                        solved += 1;
+                        assert!(rel.stationarity <= tol, "seed {seed} {d:?}: {rel:?}");
+                    }
+                    QpStatus::AlmostSolved => {
+                        assert!(rel.max() <= 1e-4, "seed {seed} {d:?}: {rel:?}")
+                    }
+                    other => panic!("seed {seed} {d:?}: {other:?}"),
+                }
+            }
+        }
+    }
+    println!("{solved} of 72 solved; the full-space check rejected an iterate of {rejected}");
+    assert!(solved >= 36, "only {solved} of 72 solved");
+    assert!(rejected > 0, "the full-space check was never exercised");
+}
+
 #[test]
 fn cvar_rows_active_and_inactive() {
     // Pull Δe hard one way (CVaR rows bite) and not at all (they do not).

@@ -18,7 +18,7 @@
 //!
 //! For `M = 0` there are no risk variables: `d_xi`, `h_xi` and `g_xi` are ignored.
 
-use super::{InitialNode, MpcQp, QpSolution, VecU, VecX};
+use super::{InitialNode, MpcQp, QpSolution, VecX};
 use model::{NX, vehicle::ix};
 
 /// ∞-norms of the KKT conditions of an [`MpcQp`] at a [`QpSolution`].
@@ -88,6 +88,21 @@ pub fn relative_residuals(qp: &MpcQp, sol: &QpSolution) -> KktResiduals {
         dual_sign: r.dual_sign.relative(),
         complementarity: r.complementarity.relative(),
     }
+}
+
+/// Stationarity of the variables that are not states (controls, risk variables, node-row
+/// slacks) relative to `1 +` the largest of its terms and `state_terms` (the magnitude of the
+/// terms of the state rows, which the caller computed). For a solver whose state rows hold by
+/// construction (the condensed IPM's adjoint recursion), this is [`relative_residuals`]'s
+/// `stationarity` without evaluating those rows again. Shapes that do not match give ∞.
+pub fn relative_free_stationarity(qp: &MpcQp, sol: &QpSolution, state_terms: f64) -> f64 {
+    if !shapes_match(qp, sol) {
+        return f64::INFINITY;
+    }
+    let mut st = Acc::default();
+    st.scale(state_terms);
+    free_stationarity(qp, sol, &mut st);
+    st.relative()
 }
 
 /// The QP objective at `sol` (no constant term); NaN for shapes that do not match `qp.dims`.
@@ -215,11 +230,6 @@ impl Eval {
     }
 
     fn stationary_x(&mut self, grad: &VecX, terms_mag: f64) {
-        self.stationarity.push(grad.amax_nan());
-        self.stationarity.scale(terms_mag);
-    }
-
-    fn stationary_u(&mut self, grad: &VecU, terms_mag: f64) {
         self.stationarity.push(grad.amax_nan());
         self.stationarity.scale(terms_mag);
     }
@@ -487,6 +497,16 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
         }
     }
 
+    free_stationarity(qp, sol, &mut ev.stationarity);
+    ev
+}
+
+/// Stationarity of the variables that are not states (controls, risk variables, node-row
+/// slacks) into `st`; `sol`'s shapes must match (`shapes_match`).
+fn free_stationarity(qp: &MpcQp, sol: &QpSolution, st: &mut Acc) {
+    let d = &qp.dims;
+    let (n, m) = (d.horizon, d.particles);
+    let periodic = d.initial == InitialNode::Periodic;
     // ---- stationarity: controls ----
     for k in 0..=n {
         if k == 0 && d.initial == InitialNode::Fixed {
@@ -527,7 +547,8 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
                 g.add(&sol.lambda_link_u);
             }
         }
-        ev.stationary_u(&g.g, g.mag);
+        st.push(g.g.amax_nan());
+        st.scale(g.mag);
     }
 
     // ---- stationarity: risk variables ----
@@ -548,11 +569,11 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
                 g_xi.add_at(0, -both);
                 g_y.add_at(0, -both);
             }
-            ev.stationarity.push(g_y.g[0]);
-            ev.stationarity.scale(g_y.mag);
+            st.push(g_y.g[0]);
+            st.scale(g_y.mag);
         }
-        ev.stationarity.push(g_xi.g[0]);
-        ev.stationarity.scale(g_xi.mag);
+        st.push(g_xi.g[0]);
+        st.scale(g_xi.mag);
         let mut g_sigma = Grad::<1>::new();
         g_sigma.add_at(0, cv.h_sigma * sol.d_sigma);
         g_sigma.add_at(0, cv.slack_weight);
@@ -560,8 +581,8 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
             g_sigma.add_at(0, -sol.mu_sum);
         }
         g_sigma.add_at(0, -sol.mu_sigma);
-        ev.stationarity.push(g_sigma.g[0]);
-        ev.stationarity.scale(g_sigma.mag);
+        st.push(g_sigma.g[0]);
+        st.scale(g_sigma.mag);
     }
 
     // ---- stationarity: node-row slacks ----
@@ -573,10 +594,9 @@ fn evaluate(qp: &MpcQp, sol: &QpSolution) -> Eval {
             g.add_at(0, -sol.mu_node[idx].abs());
         }
         g.add_at(0, -sol.mu_node_slack[idx]);
-        ev.stationarity.push(g.g[0]);
-        ev.stationarity.scale(g.mag);
+        st.push(g.g[0]);
+        st.scale(g.mag);
     }
-    ev
 }
 
 #[cfg(test)]

@@ -38,8 +38,13 @@
 //!
 //! # Termination
 //! * Solved: `‖r_p‖∞ ≤ tol_feas·max(1, ‖h‖∞, ‖G w‖∞)`, `‖r_d‖∞ ≤ tol_feas·max(1, ‖f‖∞,
-//!   ‖H w‖∞, ‖Gᵀ z‖∞)` and `sᵀz ≤ tol_gap_abs` or `sᵀz ≤ tol_gap_rel·max(1, |objective|)`;
-//!   AlmostSolved: the same with the reduced tolerances, when the iteration stalls or runs out.
+//!   ‖H w‖∞, ‖Gᵀ z‖∞)` and `sᵀz ≤ tol_gap_abs` or `sᵀz ≤ tol_gap_rel·max(1, |objective|)`,
+//!   and then the full-space stationarity within `max(tol_feas, tol_full_space)` relative to
+//!   the full-space terms (the caller's check; `recover`). The second test is needed because the condensed `f`
+//!   and `H w` are sums over the chains' free responses: on long unstable chains they reach
+//!   `1e5` while they cancel to full-space terms of order 10, so the first test alone can
+//!   admit a dual residual `1e4` times what `tol_feas` means in the full space. AlmostSolved:
+//!   the first test with the reduced tolerances, when the iteration stalls or runs out.
 //! * Primal infeasible: the duals approach a Farkas certificate — with `ẑ = z/‖z‖∞`,
 //!   `hᵀẑ < −tol_infeas` and `‖Gᵀẑ‖∞ ≤ tol_infeas·|hᵀẑ|` while the primal residual is not
 //!   converged. For a feasible problem `hᵀz ≥ wᵀGᵀz` at any feasible `w`, so this cannot hold
@@ -555,13 +560,23 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
     true
 }
 
+/// More iterations after the first iterate that meets the condensed tolerances but not the
+/// full-space stationarity. On the replayed lap (M = 10) 10 of the 72 such QPs got there, each
+/// within two; the rest end at the rounding floor of their condensed terms, where more
+/// iterations only cost (docs/mpc-log.md, "The full-space check").
+const FULL_SPACE_RETRIES: u32 = 2;
+
 /// Run the method on the condensed QP in `ws`; returns the outcome and the iterations taken.
-/// Past `deadline` no further iteration starts.
+/// Past `deadline` no further iteration starts. An iterate that meets the tolerances is
+/// Solved only if `full_space` (the full-space stationarity, relative, of the current
+/// iterate) is within `max(tol_feas, tol_full_space)` as well; otherwise the iteration goes
+/// on, for at most [`FULL_SPACE_RETRIES`] iterations, and then ends AlmostSolved (module docs).
 pub fn run(
     ws: &mut IpmWorkspace,
     set: &CondensedIpmSettings,
     worker: Option<&Worker>,
     deadline: Option<Instant>,
+    full_space: &mut dyn FnMut(&mut IpmWorkspace) -> f64,
 ) -> (Outcome, u32) {
     ws.stats = Default::default();
     let started = (set.warm_start && warm_start(ws, set)) || cold_start(ws, set, worker);
@@ -598,7 +613,13 @@ pub fn run(
             break Outcome::NumericalError;
         }
         if converged(&m) {
-            break Outcome::Solved;
+            if full_space(ws) <= set.tol_feas.max(set.tol_full_space) {
+                break Outcome::Solved;
+            }
+            ws.stats.full_space_rejections += 1;
+            if ws.stats.full_space_rejections > FULL_SPACE_RETRIES {
+                break Outcome::AlmostSolved;
+            }
         }
         if reduced(&m) {
             // usable already: keep it in case the last digits go wrong

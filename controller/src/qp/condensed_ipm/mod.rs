@@ -10,7 +10,9 @@
 //!    (`ipm`), factoring the normal matrix `H + GᵀDG` of the `3N + 1` dense variables once
 //!    per iteration, the other variables eliminated in closed form (`normal`);
 //! 3. recovers the states by forward substitution and every multiplier in [`QpSolution`]'s
-//!    convention, the dynamics multipliers by an adjoint recursion (`recover`).
+//!    convention, the dynamics multipliers by an adjoint recursion (`recover`). An iterate
+//!    that meets the condensed tolerances is recovered at once and is `Solved` only if it is
+//!    stationary in the full space as well (`tol_full_space`; `ipm`, "Termination").
 //!
 //! # Cost (N = 32)
 //! Condensing is `≈ 1.0 + 1.2·M` Mflop (the `S` recursion and each chain's state Hessian as a
@@ -62,6 +64,11 @@ pub struct CondensedIpmSettings {
     /// Absolute and relative tolerances on the complementarity gap `sᵀz`.
     pub tol_gap_abs: f64,
     pub tol_gap_rel: f64,
+    /// Full-space stationarity of a Solved iterate, relative as in
+    /// [`kkt::relative_residuals`]; the check uses `max(tol_feas, tol_full_space)`. The
+    /// condensed QP's terms can be `1e4` times the full space's (on long unstable chains), and
+    /// their rounding leaves `1e-8`–`1e-7` there, so this cannot be much tighter (`ipm`).
+    pub tol_full_space: f64,
     /// Tolerances for [`QpStatus::AlmostSolved`] when the iteration stalls or runs out.
     pub reduced_tol_feas: f64,
     pub reduced_tol_gap_abs: f64,
@@ -103,6 +110,7 @@ impl Default for CondensedIpmSettings {
             tol_feas: 1e-8,
             tol_gap_abs: 1e-8,
             tol_gap_rel: 1e-8,
+            tol_full_space: 1e-7,
             reduced_tol_feas: 1e-5,
             reduced_tol_gap_abs: 5e-5,
             reduced_tol_gap_rel: 5e-5,
@@ -131,6 +139,7 @@ impl CondensedIpmSettings {
             self.tol_feas,
             self.tol_gap_abs,
             self.tol_gap_rel,
+            self.tol_full_space,
             self.reduced_tol_feas,
             self.reduced_tol_gap_abs,
             self.reduced_tol_gap_rel,
@@ -158,7 +167,8 @@ impl CondensedIpmSettings {
     }
 }
 
-/// Wall time of the stages of the last solve \[ns\].
+/// Wall time of the stages of the last solve \[ns\]. The recovery of a Solved iterate is
+/// the IPM's full-space check, so it counts in `ipm_ns`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SolveTimes {
     pub condense_ns: u64,
@@ -287,9 +297,19 @@ impl QpBackend for CondensedIpm {
             return QpStatus::NumericalError;
         }
         let t1 = Instant::now();
-        let (outcome, iterations) = ipm::run(&mut self.ws, &self.settings, worker, self.deadline);
+        // a Solved iterate was recovered into `sol` by the full-space check
+        let mut full_space = |ws: &mut IpmWorkspace| recover::recover(ws, qp, sol);
+        let (outcome, iterations) = ipm::run(
+            &mut self.ws,
+            &self.settings,
+            worker,
+            self.deadline,
+            &mut full_space,
+        );
         let t2 = Instant::now();
-        recover::recover(&mut self.ws, qp, sol);
+        if outcome != Outcome::Solved {
+            recover::recover(&mut self.ws, qp, sol);
+        }
         let ns = |a: Instant, b: Instant| (b - a).as_nanos() as u64;
         self.times = SolveTimes {
             condense_ns: ns(t0, t1),

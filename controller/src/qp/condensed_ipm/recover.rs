@@ -15,8 +15,11 @@ use crate::qp::{MpcQp, QpSolution, VecU, VecX, kkt};
 use model::NU;
 
 /// Write the steps, multipliers and objective of the IPM iterate in `ws` into `sol` (all but
-/// `iterations`).
-pub fn recover(ws: &mut IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) {
+/// `iterations`). Returns the full-space stationarity, relative as [`kkt::relative_residuals`]
+/// has it: the state rows hold by construction of `λ` (to rounding), so only the other rows
+/// are evaluated, against the magnitude of every term including the state rows' (of a
+/// nominal row, the particles' coupling terms count as their sum).
+pub fn recover(ws: &mut IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) -> f64 {
     let l = ws.layout;
     let (d, n, m) = (&l.dims, l.n, l.m);
 
@@ -27,17 +30,26 @@ pub fn recover(ws: &mut IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) {
     // most of the QP's memory); its coupling to the nominal chain is collected per node.
     ws.couple.fill(VecX::zeros());
     let e = qp.cvar.as_ref().map_or(0, |c| c.e_index);
+    // the largest term of the state rows' gradients
+    let mut mag = 0f64;
+    let amax = |v: &VecX| v.amax();
     for i in 1..=m {
         forward(ws, qp, sol, i);
         for k in (1..=n).rev() {
             let node = d.node(i, k);
-            let mut g = qp.hx[node].component_mul(&sol.dx[node]) + qp.gx[node];
+            let hx = qp.hx[node].component_mul(&sol.dx[node]);
+            let mut g = hx + qp.gx[node];
+            mag = mag.max(amax(&hx)).max(amax(&qp.gx[node]));
             if k < n {
                 let iv = d.interval(i, k);
-                g += qp.dynamics[iv].a.tr_mul(&sol.lambda_dyn[iv]);
+                let t = qp.dynamics[iv].a.tr_mul(&sol.lambda_dyn[iv]);
+                mag = mag.max(amax(&t));
+                g += t;
             }
             let c = d.cvar(i, k);
             g[e] += sol.mu_cvar_plus[c] - sol.mu_cvar_minus[c];
+            // `Cᵀλ = −g`
+            mag = mag.max(amax(&g));
             let iv = d.interval(i, k - 1);
             let lam = -ws.c_inv[iv].tr_mul(&g);
             sol.lambda_dyn[iv] = lam;
@@ -49,22 +61,33 @@ pub fn recover(ws: &mut IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) {
     }
     for k in (1..=n).rev() {
         let node = d.node(0, k);
-        let mut g = qp.hx[node].component_mul(&sol.dx[node]) + qp.gx[node] + ws.couple[k];
+        let hx = qp.hx[node].component_mul(&sol.dx[node]);
+        let mut g = hx + qp.gx[node] + ws.couple[k];
+        mag = mag
+            .max(amax(&hx))
+            .max(amax(&qp.gx[node]))
+            .max(amax(&ws.couple[k]));
         if k < n {
             let (b, lam) = (
                 &qp.dynamics[d.interval(0, k)],
                 &sol.lambda_dyn[d.interval(0, k)],
             );
-            g += (b.a + b.bn).tr_mul(lam);
+            let t = (b.a + b.bn).tr_mul(lam);
+            mag = mag.max(amax(&t));
+            g += t;
         }
         for j in 0..l.nr {
             let r = d.node_row(k, j);
-            g += qp.node_rows[r].cx * sol.mu_node[r];
+            let t = qp.node_rows[r].cx * sol.mu_node[r];
+            mag = mag.max(amax(&t));
+            g += t;
         }
+        mag = mag.max(amax(&g));
         let iv = d.interval(0, k - 1);
         sol.lambda_dyn[iv] = -ws.c_inv[iv].tr_mul(&g);
     }
     sol.objective = kkt::objective(qp, sol);
+    kkt::relative_free_stationarity(qp, sol, mag)
 }
 
 /// The states of chain `i` by forward substitution (the nominal chain's must be there for a
@@ -127,5 +150,44 @@ fn multipliers(ws: &IpmWorkspace, sol: &mut QpSolution) {
         sol.mu_sum = 0.0;
         sol.d_sigma = 0.0;
         sol.mu_sigma = 0.0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::QpBackend;
+    use crate::qp::condensed_ipm::test_util::random_qp;
+    use crate::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
+
+    /// The full-space stationarity `recover` returns is the KKT module's, up to the terms it
+    /// leaves out: the state rows' residuals (rounding) and the particles' coupling terms
+    /// counted as their sum.
+    #[test]
+    fn returned_stationarity_is_the_kkt_modules() {
+        let mut seed = 11;
+        for (n, m, nr) in [(3, 0, 1), (6, 1, 2), (12, 3, 1), (20, 2, 0)] {
+            let qp = random_qp(n, m, nr, &mut seed);
+            let mut ipm = CondensedIpm::setup(&qp.dims, &CondensedIpmSettings::default()).unwrap();
+            let mut sol = QpSolution::new(&qp.dims);
+            assert!(ipm.solve(&qp, &mut sol).is_usable(), "n={n} m={m}");
+            // a few iterates along the way as well, with large residuals
+            for iterations in [1, 3, 100] {
+                let set = CondensedIpmSettings {
+                    max_iter: iterations,
+                    warm_start: false,
+                    ..CondensedIpmSettings::default()
+                };
+                let mut ipm = CondensedIpm::setup(&qp.dims, &set).unwrap();
+                ipm.solve(&qp, &mut sol);
+                let ours = recover(&mut ipm.ws, &qp, &mut sol);
+                let theirs = kkt::relative_residuals(&qp, &sol).stationarity;
+                println!("n={n} m={m} its {iterations}: {ours:e} vs {theirs:e}");
+                assert!(
+                    theirs <= ours * (1.0 + 1e-9) + 1e-14 && ours <= 2.0 * theirs + 1e-14,
+                    "n={n} m={m} its {iterations}: {ours:e} vs {theirs:e}"
+                );
+            }
+        }
     }
 }

@@ -220,6 +220,8 @@ pub struct IpmStats {
     pub stiff_iterations: u32,
     /// Iterative-refinement solves.
     pub refinements: u32,
+    /// Iterates that met the condensed tolerances but not the full-space stationarity.
+    pub full_space_rejections: u32,
 }
 
 /// Every buffer of the backend (see the module docs for the layouts).
