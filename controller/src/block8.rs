@@ -1,6 +1,7 @@
 //! `8 × 8` block algebra (`NX = 8` rows) in 512-bit registers, one register per column of
 //! eight `f64`: the inverse of the chord method's iteration matrices and the product of a
-//! chord iteration ([`crate::ocp`]).
+//! chord iteration ([`crate::ocp`]), and condensing's particle blocks (`C⁻¹` and the
+//! products with it, `qp::condensed_ipm::condense`).
 //!
 //! On [`Isa::Avx512`] a product is a chain of fused multiply–adds per output column, and the
 //! inverse is Gauss–Jordan elimination with partial pivoting on the sixteen columns of
@@ -9,8 +10,10 @@
 //! LU and two triangular solves); the tests below hold them within a few ulps of nalgebra.
 //! The other instruction sets use [`dense`] and keep nalgebra's bits. A chord iteration
 //! evaluates its residual exactly, so the inverse's rounding can only change how fast it
-//! converges, not what it converges to. docs/mpc-log.md, "The chord iterations in 512-bit
-//! registers", has the measurements, and why condensing does not use these yet.
+//! converges, not what it converges to; the condensed IPM checks its solution in the full
+//! space, so condensing's rounding cannot make a `Solved` one worse than its tolerance.
+//! docs/mpc-log.md, "The chord iterations in 512-bit registers" and "The full-space check",
+//! has the measurements.
 
 use nalgebra::SMatrix;
 

@@ -24,6 +24,7 @@ use aligned_vec::AVec;
 
 use super::kernels::{self, gemm_nt, gram_lower};
 use super::workspace::IpmWorkspace;
+use crate::block8;
 use crate::dense::{self, mul};
 use crate::qp::{MatXU, MatXX, MpcQp, VecX};
 use crate::worker::Worker;
@@ -56,7 +57,16 @@ pub fn condense_in_place(
 }
 
 fn inverse(c: &MatXX) -> Result<MatXX, SingularDynamics> {
-    let inv = dense::inverse(c).ok_or(SingularDynamics)?;
+    finite(dense::inverse(c))
+}
+
+/// [`inverse`] by [`block8`] (512-bit registers where the CPU has them).
+fn block_inverse(isa: kernels::Isa, c: &MatXX) -> Result<MatXX, SingularDynamics> {
+    finite(block8::inverse(isa, c))
+}
+
+fn finite(inv: Option<MatXX>) -> Result<MatXX, SingularDynamics> {
+    let inv = inv.ok_or(SingularDynamics)?;
     if inv.iter().all(|v| v.is_finite()) {
         Ok(inv)
     } else {
@@ -291,23 +301,27 @@ fn particle_chain(
     let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
     let cv = qp.cvar.as_ref().expect("particles have CVaR data");
     let e = cv.e_index;
+    let isa = ws.isa;
     ws.c_part[0] = VecX::zeros();
     for k in 0..l.n {
         let b = &qp.dynamics[d.interval(i, k)];
-        let c_inv = inverse(&b.c)?;
+        let c_inv = block_inverse(isa, &b.c)?;
         ws.c_inv[d.interval(i, k)] = c_inv;
-        // `dense::mul` is nalgebra's `*` bit for bit, without its overhead on 8 × 8
+        // in 512-bit registers where the CPU has them, else nalgebra's `*` bit for bit
+        let mul = |a: &MatXX, b: &MatXX| block8::mul(isa, a, b);
+        let mul_u = |a: &MatXX, b: &MatXU| block8::mul(isa, a, b);
+        let mul_v = |a: &MatXX, b: &VecX| block8::mul(isa, a, b);
         let p = -mul(&c_inv, &b.a);
         let q = -mul(&c_inv, &b.bn);
         let r = -mul(&c_inv, &b.dn);
         // x̄_{k+1} folded in: the nominal enters through x̄_k and ū only
         let q_full: MatXX = q + mul(&r, &ws.p_nom[k]);
-        let bu: MatXU = -mul(&c_inv, &b.b) + mul(&r, &ws.bu_nom[k]);
-        let du: MatXU = -mul(&c_inv, &b.d) + mul(&r, &ws.du_nom[k]);
-        ws.c_part[k + 1] = mul(&p, &ws.c_part[k])
-            + mul(&q, &ws.c_nom[k])
-            + mul(&r, &ws.c_nom[k + 1])
-            + mul(&c_inv, &b.rhs);
+        let bu: MatXU = -mul_u(&c_inv, &b.b) + mul_u(&r, &ws.bu_nom[k]);
+        let du: MatXU = -mul_u(&c_inv, &b.d) + mul_u(&r, &ws.du_nom[k]);
+        ws.c_part[k + 1] = mul_v(&p, &ws.c_part[k])
+            + mul_v(&q, &ws.c_nom[k])
+            + mul_v(&r, &ws.c_nom[k + 1])
+            + mul_v(&c_inv, &b.rhs);
         if k > 0 {
             propagate(ws.isa, &mut ws.s_part, ld, k, &p);
             if q_full.iter().any(|v| *v != 0.0) {
