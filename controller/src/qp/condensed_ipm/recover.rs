@@ -92,19 +92,22 @@ pub fn recover(ws: &mut IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution) -> f64 {
 
 /// The states of chain `i` by forward substitution (the nominal chain's must be there for a
 /// particle).
+// The references are not needless (clippy's `op_ref`): by value, each product copied its
+// block first, by a `memmove` call (3.1 % of the replay's profile against 1.7 %).
+#[allow(clippy::op_ref)]
 fn forward(ws: &IpmWorkspace, qp: &MpcQp, sol: &mut QpSolution, i: usize) {
     let d = &ws.layout.dims;
     sol.dx[d.node(i, 0)] = VecX::zeros();
     for k in 0..d.horizon {
         let b = &qp.dynamics[d.interval(i, k)];
-        let x = sol.dx[d.node(i, k)];
-        let mut r = b.rhs - b.b * sol.du[k] - b.d * sol.du[k + 1];
+        let x = &sol.dx[d.node(i, k)];
+        let mut r = b.rhs - &b.b * &sol.du[k] - &b.d * &sol.du[k + 1];
         if i == 0 {
             r -= (b.a + b.bn) * x;
         } else {
-            r -= b.a * x + b.bn * sol.dx[d.node(0, k)] + b.dn * sol.dx[d.node(0, k + 1)];
+            r -= &b.a * x + &b.bn * &sol.dx[d.node(0, k)] + &b.dn * &sol.dx[d.node(0, k + 1)];
         }
-        sol.dx[d.node(i, k + 1)] = ws.c_inv[d.interval(i, k)] * r;
+        sol.dx[d.node(i, k + 1)] = &ws.c_inv[d.interval(i, k)] * r;
     }
 }
 
