@@ -40,11 +40,14 @@
 //! * Solved: `‖r_p‖∞ ≤ tol_feas·max(1, ‖h‖∞, ‖G w‖∞)`, `‖r_d‖∞ ≤ tol_feas·max(1, ‖f‖∞,
 //!   ‖H w‖∞, ‖Gᵀ z‖∞)` and `sᵀz ≤ tol_gap_abs` or `sᵀz ≤ tol_gap_rel·max(1, |objective|)`,
 //!   and then the full-space stationarity within `max(tol_feas, tol_full_space)` relative to
-//!   the full-space terms (the caller's check; `recover`). The second test is needed because the condensed `f`
-//!   and `H w` are sums over the chains' free responses: on long unstable chains they reach
-//!   `1e5` while they cancel to full-space terms of order 10, so the first test alone can
-//!   admit a dual residual `1e4` times what `tol_feas` means in the full space. AlmostSolved:
-//!   the first test with the reduced tolerances, when the iteration stalls or runs out.
+//!   the full-space terms (the caller's check; `recover`). The second test is needed because
+//!   the condensed `f` and `H w` are sums over the chains' free responses: on long unstable
+//!   chains they reach `1e5`–`1e9` while they cancel to full-space terms of order 10, so the
+//!   first test alone can admit a dual residual far above what `tol_feas` means in the full
+//!   space. An iterate that passes the first test and fails the second gets at most
+//!   [`FULL_SPACE_RETRIES`] more iterations, then ends AlmostSolved; a non-finite full-space
+//!   value is a numerical error. AlmostSolved otherwise: the first test with the reduced
+//!   tolerances, when the iteration stalls or runs out.
 //! * Primal infeasible: the duals approach a Farkas certificate — with `ẑ = z/‖z‖∞`,
 //!   `hᵀẑ < −tol_infeas` and `‖Gᵀẑ‖∞ ≤ tol_infeas·|hᵀẑ|` while the primal residual is not
 //!   converged. For a feasible problem `hᵀz ≥ wᵀGᵀz` at any feasible `w`, so this cannot hold
@@ -613,7 +616,11 @@ pub fn run(
             break Outcome::NumericalError;
         }
         if converged(&m) {
-            if full_space(ws) <= set.tol_feas.max(set.tol_full_space) {
+            let stationarity = full_space(ws);
+            if !stationarity.is_finite() {
+                break Outcome::NumericalError;
+            }
+            if stationarity <= set.tol_feas.max(set.tol_full_space) {
                 break Outcome::Solved;
             }
             ws.stats.full_space_rejections += 1;
@@ -749,6 +756,42 @@ mod tests {
     use super::*;
     use crate::qp::condensed_ipm::condense::condense_in_place;
     use crate::qp::condensed_ipm::test_util::{lcg, random_qp};
+
+    /// The full-space check decides `Solved`: always passing, the solve is `Solved`; never
+    /// passing, it is checked on `FULL_SPACE_RETRIES + 1` iterates and ends `AlmostSolved`;
+    /// a non-finite value is never `Solved`.
+    #[test]
+    fn the_full_space_check_decides_solved() {
+        let mut seed = 3;
+        let qp = random_qp(6, 2, 1, &mut seed);
+        let set = CondensedIpmSettings {
+            warm_start: false,
+            ..CondensedIpmSettings::default()
+        };
+        let mut ws = IpmWorkspace::new(&qp.dims);
+        let mut run_with = |value: f64| {
+            condense_in_place(&mut ws, &qp, None).unwrap();
+            let mut calls = 0;
+            let mut check = |_: &mut IpmWorkspace| {
+                calls += 1;
+                value
+            };
+            let (outcome, iterations) = run(&mut ws, &set, None, None, &mut check);
+            (outcome, iterations, calls)
+        };
+        let (passing, its, calls) = run_with(0.0);
+        assert_eq!((passing, calls), (Outcome::Solved, 1));
+        let (failing, its_failing, calls) = run_with(1.0);
+        assert_eq!(failing, Outcome::AlmostSolved);
+        assert_eq!(calls, FULL_SPACE_RETRIES + 1);
+        assert!(its_failing >= its && its_failing <= its + FULL_SPACE_RETRIES);
+        let (nan, _, calls) = run_with(f64::NAN);
+        assert_eq!(calls, 1);
+        assert!(
+            matches!(nan, Outcome::NumericalError | Outcome::AlmostSolved),
+            "{nan:?}"
+        );
+    }
 
     /// The structured normal-equation solve equals a dense solve of `H + GᵀDG` built column by
     /// column from the operators.
