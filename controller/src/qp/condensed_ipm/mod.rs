@@ -46,7 +46,7 @@ mod workspace;
 pub use kernels::Isa;
 pub use workspace::{IpmStats, IpmWorkspace};
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use model::vehicle::ix;
 
@@ -167,8 +167,8 @@ impl CondensedIpmSettings {
     }
 }
 
-/// Wall time of the stages of the last solve \[ns\]. The recovery of a Solved iterate is
-/// the IPM's full-space check, so it counts in `ipm_ns`.
+/// Wall time of the stages of the last solve \[ns\]. `recover_ns` includes the recoveries of
+/// the IPM's full-space checks (a Solved iterate's is its only one).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SolveTimes {
     pub condense_ns: u64,
@@ -297,8 +297,15 @@ impl QpBackend for CondensedIpm {
             return QpStatus::NumericalError;
         }
         let t1 = Instant::now();
-        // a Solved iterate was recovered into `sol` by the full-space check
-        let mut full_space = |ws: &mut IpmWorkspace| recover::recover(ws, qp, sol);
+        // a Solved iterate was recovered into `sol` by the full-space check; its time counts
+        // as recovery
+        let mut checks = Duration::ZERO;
+        let mut full_space = |ws: &mut IpmWorkspace| {
+            let t = Instant::now();
+            let stationarity = recover::recover(ws, qp, sol);
+            checks += t.elapsed();
+            stationarity
+        };
         let (outcome, iterations) = ipm::run(
             &mut self.ws,
             &self.settings,
@@ -310,11 +317,11 @@ impl QpBackend for CondensedIpm {
         if outcome != Outcome::Solved {
             recover::recover(&mut self.ws, qp, sol);
         }
-        let ns = |a: Instant, b: Instant| (b - a).as_nanos() as u64;
+        let ns = |d: Duration| d.as_nanos() as u64;
         self.times = SolveTimes {
-            condense_ns: ns(t0, t1),
-            ipm_ns: ns(t1, t2),
-            recover_ns: ns(t2, Instant::now()),
+            condense_ns: ns(t1 - t0),
+            ipm_ns: ns((t2 - t1).saturating_sub(checks)),
+            recover_ns: ns(t2.elapsed() + checks),
         };
         sol.iterations = iterations;
         let status = match outcome {
