@@ -285,17 +285,41 @@ impl MpcQp {
 
     /// Whether every number in the problem is a number (bounds may be infinite).
     pub fn is_finite(&self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F.
+            return unsafe { self.is_finite_avx512() };
+        }
+        self.is_finite_impl()
+    }
+
+    /// [`MpcQp::is_finite`] compiled for 512-bit vectors: it reads every number of the QP
+    /// once per solve, 1–2 % of a risk-averse tick in two-lane SSE2 and half that here
+    /// (docs/mpc-log.md, "The QP data check in 512-bit vectors").
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn is_finite_avx512(&self) -> bool {
+        self.is_finite_impl()
+    }
+
+    #[inline(always)]
+    fn is_finite_impl(&self) -> bool {
         let fin = all_finite;
         let no_nan = |s: &[f64]| s.iter().all(|v| !v.is_nan());
-        self.dynamics.iter().all(|d| {
-            fin(d.a.as_slice())
-                && fin(d.b.as_slice())
-                && fin(d.c.as_slice())
-                && fin(d.d.as_slice())
-                && fin(d.bn.as_slice())
-                && fin(d.dn.as_slice())
-                && fin(d.rhs.as_slice())
-        }) && self.hx.iter().chain(&self.gx).all(|v| fin(v.as_slice()))
+        // A plain loop without early exit, the bulk of the QP: `Iterator::all` was not
+        // inlined into the 512-bit build and ran in the baseline one.
+        let mut dynamics = true;
+        for d in &self.dynamics {
+            dynamics &= fin(d.a.as_slice())
+                & fin(d.b.as_slice())
+                & fin(d.c.as_slice())
+                & fin(d.d.as_slice())
+                & fin(d.bn.as_slice())
+                & fin(d.dn.as_slice())
+                & fin(d.rhs.as_slice());
+        }
+        dynamics
+            && self.hx.iter().chain(&self.gx).all(|v| fin(v.as_slice()))
             && self
                 .hu
                 .iter()
@@ -331,6 +355,7 @@ impl MpcQp {
 /// Whether every value is finite, without a branch per value: the check runs on every QP of
 /// the real-time loop, and `iter().all(f64::is_finite)` stops to test each one (a few percent
 /// of the nominal QP's solve).
+#[inline(always)]
 fn all_finite(s: &[f64]) -> bool {
     const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
     // a value is not finite exactly when its exponent bits are all set
@@ -488,7 +513,48 @@ pub trait QpBackend {
 
 #[cfg(test)]
 mod tests {
-    use super::all_finite;
+    use super::{InitialNode, MpcQp, QpDims, all_finite};
+
+    /// Both builds of the check (512-bit and baseline) find a non-finite number wherever it
+    /// is, and accept infinite bounds.
+    #[test]
+    fn is_finite_finds_every_spoiled_field_in_both_builds() {
+        let dims = QpDims {
+            horizon: 4,
+            particles: 2,
+            node_rows: 1,
+            initial: InitialNode::Fixed,
+        };
+        let clean = MpcQp::new(dims).unwrap();
+        let both = |q: &MpcQp| (q.is_finite(), q.is_finite_impl());
+        assert_eq!(both(&clean), (true, true));
+        let mut bounds = clean.clone();
+        bounds.u_lo[0][1] = f64::NEG_INFINITY;
+        bounds.node_rows[2].hi = f64::INFINITY;
+        assert_eq!(both(&bounds), (true, true));
+        type Spoil = fn(&mut MpcQp, f64);
+        let spoils: [(&str, Spoil); 12] = [
+            ("a", |q, v| q.dynamics[5].a[(7, 6)] = v),
+            ("c", |q, v| q.dynamics[0].c[(0, 0)] = v),
+            ("b", |q, v| q.dynamics[11].b[(3, 2)] = v),
+            ("d", |q, v| q.dynamics[7].d[(7, 0)] = v),
+            ("bn", |q, v| q.dynamics[9].bn[(4, 4)] = v),
+            ("dn", |q, v| q.dynamics[4].dn[(1, 7)] = v),
+            ("rhs", |q, v| q.dynamics[3].rhs[5] = v),
+            ("hx", |q, v| q.hx[8][2] = v),
+            ("gu", |q, v| q.gu[4][1] = v),
+            ("node row", |q, v| q.node_rows[1].cx[6] = v),
+            ("b_minus", |q, v| q.cvar.as_mut().unwrap().b_minus[7] = v),
+            ("g_y", |q, v| q.g_y[1] = v),
+        ];
+        for (what, spoil) in spoils {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut q = clean.clone();
+                spoil(&mut q, bad);
+                assert_eq!(both(&q), (false, false), "{bad} in {what}");
+            }
+        }
+    }
 
     #[test]
     fn all_finite_flags_every_non_finite_value_at_every_position() {
