@@ -532,9 +532,9 @@ impl Ocp {
     /// (the linearization inverted its matrices, once for all the trials). Where the chord
     /// iteration does not contract (a particle that starts to slide), the interval is solved
     /// by full Newton from the same predictor instead. Both stop at the same residual
-    /// tolerance, so the trajectories agree with
-    /// [`Ocp::simulate_particles_on`]'s to that tolerance, amplified by the particles' own
-    /// sensitivity (docs/mpc-log.md, "The line search's trials").
+    /// tolerance, so the trajectories agree with [`Ocp::simulate_particles_on`]'s to that
+    /// tolerance, amplified by the particles' own sensitivity (docs/mpc-log.md, "The line
+    /// search's trials").
     pub fn simulate_trial_particles_on(
         &self,
         trial: &mut Iterate,
