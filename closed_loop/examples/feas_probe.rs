@@ -24,6 +24,9 @@ impl Planner for Rec {
         self.states.push(*state);
         self.inner.tick(state)
     }
+    fn prepare(&mut self, dt: std::time::Duration) -> controller::rti::Preparation {
+        self.inner.prepare(dt)
+    }
     fn plan(&self) -> &Plan {
         self.inner.plan()
     }

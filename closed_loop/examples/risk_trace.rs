@@ -85,6 +85,9 @@ impl<B: QpBackend> Planner for Traced<B> {
         self.print(state);
         self.inner.plan()
     }
+    fn prepare(&mut self, dt: std::time::Duration) -> controller::rti::Preparation {
+        self.inner.prepare(dt)
+    }
     fn plan(&self) -> &Plan {
         self.inner.plan()
     }

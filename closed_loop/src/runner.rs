@@ -168,6 +168,8 @@ pub struct StageStats {
     pub linearize: Percentiles,
     pub qp_solve: Percentiles,
     pub line_search: Percentiles,
+    /// The preparation phase after each tick ([`Planner::prepare`]; 0 where none ran).
+    pub prepare: Percentiles,
     /// QP iterations per tick (of its last SQP iteration): mean and largest.
     pub qp_iterations_mean: f64,
     pub qp_iterations_max: u32,
@@ -380,6 +382,7 @@ pub fn run_with_faults(
         Vec::with_capacity(16_384),
         Vec::with_capacity(16_384),
     );
+    let mut prep_ns: Vec<u64> = Vec::with_capacity(16_384);
     let mut sqp_iterations = 0u64;
     let mut fresh = 0;
     let mut over_budget = 0;
@@ -503,6 +506,9 @@ pub fn run_with_faults(
             {
                 pending = Some((now + delay, plan_msg));
             }
+            // between ticks: prepare the next one at the state this plan predicts for it
+            let period = std::time::Duration::from_nanos(spec.controller_period_ns);
+            prep_ns.push(planner.prepare(period).ns);
         }
         actuator.step(now, have_state.then_some(&state), &mut cmd);
         match cmd.mode() {
@@ -596,6 +602,7 @@ pub fn run_with_faults(
             linearize: Percentiles::of(&mut lin_ns),
             qp_solve: Percentiles::of(&mut qp_ns),
             line_search: Percentiles::of(&mut ls_ns),
+            prepare: Percentiles::of(&mut prep_ns),
             qp_iterations_mean: qp_iters.iter().map(|&v| v as f64).sum::<f64>()
                 / qp_iters.len().max(1) as f64,
             qp_iterations_max: qp_iters.iter().copied().max().unwrap_or(0),

@@ -5,8 +5,10 @@
 //! whatever that controller would do with them: the nominal MPC drives, the risk-averse
 //! planner ticks at its own rate on the state the driver gets, and its plan goes nowhere.
 
+use std::time::Duration;
+
 use controller::planner::Planner;
-use controller::rti::Plan;
+use controller::rti::{Plan, Preparation};
 use model::NX;
 
 /// Per-tick timings of the shadow planner.
@@ -20,6 +22,8 @@ pub struct ShadowTimes {
     pub qp_iterations: Vec<u32>,
     /// SQP iterations of each tick.
     pub sqp_iterations: Vec<u32>,
+    /// The preparation phase after each tick \[ns\] (0 where none ran).
+    pub prepare_ns: Vec<u64>,
     /// The states the shadow planner ticked on (to replay them offline, e.g. in
     /// `controller/benches/ra_tick.rs`).
     pub states: Vec<[f64; NX]>,
@@ -34,18 +38,22 @@ pub struct Shadow {
     driver: Box<dyn Planner>,
     shadow: Box<dyn Planner>,
     every: u32,
+    /// Time from one shadow tick to the next.
+    period: Duration,
     count: u32,
     times: ShadowTimes,
 }
 
 impl Shadow {
     /// `every`: driver ticks per shadow tick (at least 1), e.g. 5 for a 20 Hz shadow beside
-    /// a 100 Hz driver. `capacity`: shadow ticks to reserve room for, so that recording does
-    /// not allocate inside the loop.
+    /// a 100 Hz driver; `period`: the time between shadow ticks (for its preparation phase).
+    /// `capacity`: shadow ticks to reserve room for, so that recording does not allocate
+    /// inside the loop.
     pub fn new(
         driver: Box<dyn Planner>,
         shadow: Box<dyn Planner>,
         every: u32,
+        period: Duration,
         capacity: usize,
     ) -> Self {
         let times = ShadowTimes {
@@ -55,6 +63,7 @@ impl Shadow {
             line_search_ns: Vec::with_capacity(capacity),
             qp_iterations: Vec::with_capacity(capacity),
             sqp_iterations: Vec::with_capacity(capacity),
+            prepare_ns: Vec::with_capacity(capacity),
             states: Vec::with_capacity(capacity),
             fresh: 0,
             over_budget: 0,
@@ -63,6 +72,7 @@ impl Shadow {
             driver,
             shadow,
             every: every.max(1),
+            period,
             count: 0,
             times,
         }
@@ -93,9 +103,16 @@ impl Planner for Shadow {
             t.states.push(*state);
             t.fresh += u64::from(p.status.is_fresh());
             t.over_budget += u64::from(p.over_budget);
+            // the shadow's plan goes nowhere, so it prepares its next tick at once
+            let prep = self.shadow.prepare(self.period);
+            self.times.prepare_ns.push(prep.ns);
         }
         self.count = self.count.wrapping_add(1);
         self.driver.tick(state)
+    }
+
+    fn prepare(&mut self, dt: Duration) -> Preparation {
+        self.driver.prepare(dt)
     }
 
     fn plan(&self) -> &Plan {

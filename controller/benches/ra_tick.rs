@@ -7,7 +7,8 @@
 //!
 //! `RA_STATES=FILE RA_M=10,100 [RA_THREADS=1] [RA_TICKS=n] [RA_DUMP=PREFIX] cargo bench -p controller --bench ra_tick`
 //!
-//! Without `RA_STATES` the states run along the shipped racing line at 20 Hz. With `RA_DUMP`
+//! Each tick is followed by the controller's preparation phase for the next state, as in the
+//! loops. Without `RA_STATES` the states run along the shipped racing line at 20 Hz. With `RA_DUMP`
 //! every tick's plan (`u`, `x`, status) is written to `PREFIX-M.txt`; `RA_COMPARE=PREFIX`
 //! compares against such a dump and prints the largest differences.
 
@@ -79,6 +80,7 @@ fn main() {
         let mut lin = Vec::with_capacity(ticks);
         let mut qp = Vec::with_capacity(ticks);
         let mut ls = Vec::with_capacity(ticks);
+        let mut prep = Vec::with_capacity(ticks);
         let mut its = 0u64;
         let mut fresh = 0;
         let mut dump = String::new();
@@ -98,6 +100,8 @@ fn main() {
                     .collect::<Vec<_>>()
                     .join(" ");
             dump += &format!("{} {} {}\n", p.status as u8, p.alpha, nums);
+            // the preparation phase for the next recorded state, 50 ms on
+            prep.push(planner.prepare(std::time::Duration::from_millis(50)).ns);
         }
         let total: u64 = tick.iter().sum();
         println!(
@@ -110,6 +114,7 @@ fn main() {
             ("linearize", &mut lin),
             ("QP solve", &mut qp),
             ("line search", &mut ls),
+            ("prepare", &mut prep),
         ] {
             let mean = v.iter().sum::<u64>() as f64 / v.len() as f64 * 1e-6;
             println!(

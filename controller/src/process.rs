@@ -44,13 +44,22 @@ pub const METRICS: &[Metric] = &[
     Metric::span("tick", "one RTI tick (Planner::tick)"),
     Metric::span("publish", "write the plan message and publish it"),
     Metric::span(
-        "sqp.linearize",
-        "particle simulation, linearization and QP assembly (span in Sqp::step)",
+        "prepare",
+        "the preparation phase after publishing, for the next tick (Planner::prepare)",
     ),
-    Metric::span("sqp.qp_solve", "the QP backend's solve (span in Sqp::step)"),
+    Metric::span(
+        "sqp.linearize",
+        "particle simulation, linearization and QP assembly (span in Sqp::step; ticks and \
+         preparations)",
+    ),
+    Metric::span(
+        "sqp.qp_solve",
+        "the QP backend's solve (span in Sqp::step; ticks and preparations)",
+    ),
     Metric::span(
         "sqp.line_search",
-        "merit line search, particles re-simulated per trial (span in Sqp::step)",
+        "merit line search, particles re-simulated per trial (span in Sqp::step; ticks and \
+         preparations)",
     ),
     Metric::value(
         "tick.linearize",
@@ -85,6 +94,8 @@ pub struct ControllerLoopStats {
     pub over_budget: u64,
     /// Plans published.
     pub published: u64,
+    /// Preparation phases run after a published plan ([`Planner::prepare`]).
+    pub prepared: u64,
     /// "Notifier dead" events: the estimator's node died and was cleaned up.
     pub dead_publisher_events: u64,
     /// Tick periods that passed with no valid state newer than the last tick's (held: no
@@ -443,6 +454,10 @@ impl ControllerProcess {
         }
         ipc::publish(&self.plans, &self.msg)?;
         self.stats.published += 1;
+        // The plan is out: prepare the next tick while the car drives on it.
+        let _span = tracing::info_span!("prepare").entered();
+        let prepared = self.planner.prepare(Duration::from_nanos(period));
+        self.stats.prepared += u64::from(prepared.sqp_iterations > 0);
         Ok(true)
     }
 }

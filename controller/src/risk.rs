@@ -5,13 +5,15 @@
 //! adds what the particles need at run time: their feedback gains along the current horizon,
 //! precomputed along the lap ([`crate::lqr`]).
 
+use std::time::Duration;
+
 use model::NX;
 use model::vehicle::ix;
 
 use crate::lqr::{self, GainSchedule};
 use crate::planner::Planner;
 use crate::qp::QpBackend;
-use crate::rti::{Plan, Rti};
+use crate::rti::{Plan, Preparation, Rti};
 
 /// The risk-averse planner: the RTI over `1 + M` chains plus the gain schedules.
 pub struct RiskAverse<B: QpBackend> {
@@ -43,6 +45,11 @@ impl<B: QpBackend> RiskAverse<B> {
         &self.rti
     }
 
+    /// The real-time iteration, to configure it (e.g. [`Rti::set_preparation_iterations`]).
+    pub fn rti_mut(&mut self) -> &mut Rti<B> {
+        &mut self.rti
+    }
+
     pub fn schedules(&self) -> &[GainSchedule] {
         &self.schedules
     }
@@ -55,6 +62,16 @@ impl<B: QpBackend> Planner for RiskAverse<B> {
             let _ = lqr::install(self.rti.ocp_mut(), &self.schedules, state[ix::T]);
         }
         self.rti.tick(state)
+    }
+
+    fn prepare(&mut self, dt: Duration) -> Preparation {
+        match self.rti.predict(dt) {
+            Some(x) => {
+                let _ = lqr::install(self.rti.ocp_mut(), &self.schedules, x[ix::T]);
+                *self.rti.prepare_at(&x)
+            }
+            None => Preparation::default(),
+        }
     }
 
     fn plan(&self) -> &Plan {

@@ -1,6 +1,12 @@
 //! The real-time iteration (Diehl et al. 2005): one SQP iteration per tick, warm-started from
 //! the previous solution shifted to the new path position.
 //!
+//! # Preparation and feedback
+//! The tick is the feedback phase, the latency the car sees. Between ticks, [`Rti::prepare_at`]
+//! may run further SQP iterations at the state the plan predicts for the next tick
+//! ([`Rti::predict`]), so that the next tick starts from an iterate converged for nearly its
+//! own state. The plan in force does not change while it prepares.
+//!
 //! A tick never blocks the car: when the state is invalid or the QP fails, the previous plan
 //! stays in force (shifted to the new `s0` when the state is valid) and its status says so.
 //! Every buffer is allocated in [`Rti::new`]; a tick allocates nothing in this crate.
@@ -17,7 +23,8 @@
 //! short, so a tick can overrun its budget by the rest of one SQP iteration. A QP that ran
 //! out of time does not count as failed for the warm-start restarts: it was late, not wrong.
 //! Without a budget (the default, and what the lock-step experiments use) a tick does the
-//! same work on every machine.
+//! same work on every machine. The preparation after a tick shares its budget, counted from
+//! the tick's start: once it is spent, nothing more is prepared.
 
 use std::time::{Duration, Instant};
 
@@ -89,6 +96,10 @@ pub struct Plan {
     /// Whether this tick reached its budget: a QP stopped at the deadline, an SQP iteration
     /// not started, or the last one ran past it (module docs).
     pub over_budget: bool,
+    /// How far the state ticked on was from the one the preparation assumed: the largest
+    /// scaled difference of `(r, v, β, ω_r, ΔF_z, e, Δφ)` ([`crate::ocp::Scaling`]); `None`
+    /// when the tick was not prepared.
+    pub prediction_error: Option<f64>,
 }
 
 impl Plan {
@@ -110,6 +121,7 @@ impl Plan {
             tick_ns: 0,
             feedback: false,
             over_budget: false,
+            prediction_error: None,
         }
     }
 
@@ -141,6 +153,28 @@ pub struct Rti<B: QpBackend> {
     iterations_per_tick: usize,
     /// Wall time a tick may take (module docs); `None`: no limit.
     tick_budget: Option<Duration>,
+    /// SQP iterations of the preparation phase ([`Rti::prepare_at`]); 0: none.
+    preparation_iterations: usize,
+    /// Whether the iterate was prepared at a predicted state since the last tick: the
+    /// next tick may then start a little behind it.
+    prepared: bool,
+    /// What the last preparation did.
+    preparation: Preparation,
+    /// When the last tick started.
+    tick_start: Option<Instant>,
+}
+
+/// What one preparation phase did ([`Rti::prepare_at`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Preparation {
+    /// SQP iterations run.
+    pub sqp_iterations: u32,
+    /// QP iterations of the last of them.
+    pub qp_iterations: u32,
+    /// Wall time \[ns\].
+    pub ns: u64,
+    /// Whether the last SQP iteration's QP failed (the iterate then stays as it was).
+    pub qp_failed: bool,
 }
 
 impl<B: QpBackend> Rti<B> {
@@ -164,6 +198,10 @@ impl<B: QpBackend> Rti<B> {
             failures: 0,
             iterations_per_tick: 1,
             tick_budget: None,
+            preparation_iterations: 0,
+            prepared: false,
+            preparation: Preparation::default(),
+            tick_start: None,
         })
     }
 
@@ -207,6 +245,110 @@ impl<B: QpBackend> Rti<B> {
         self.iterations_per_tick = n.max(1);
     }
 
+    /// SQP iterations of the preparation phase ([`Rti::prepare_at`]; 0, the default: none).
+    pub fn set_preparation_iterations(&mut self, n: usize) {
+        self.preparation_iterations = n;
+    }
+
+    /// What the last preparation did.
+    pub fn preparation(&self) -> &Preparation {
+        &self.preparation
+    }
+
+    /// The state the plan in force predicts `dt` after its node 0 (path state, 8th entry the
+    /// unwrapped `s`): its nominal states interpolated in their time, or `None` without a
+    /// plan or when `dt` lies beyond its horizon.
+    pub fn predict(&self, dt: Duration) -> Option<[f64; NX]> {
+        if self.plan.status == PlanStatus::Empty || !self.initialized {
+            return None;
+        }
+        let t = dt.as_secs_f64();
+        let x = &self.plan.x;
+        for k in 0..x.len() - 1 {
+            let (t0, t1) = (x[k][ix::T], x[k + 1][ix::T]);
+            if t1 >= t && t1 > t0 {
+                let w = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+                let mut p: [f64; NX] =
+                    std::array::from_fn(|r| x[k][r] * (1.0 - w) + x[k + 1][r] * w);
+                p[ix::T] = self.plan.s0 + (k as f64 + w) * self.plan.ds;
+                return p.iter().all(|v| v.is_finite()).then_some(p);
+            }
+        }
+        None
+    }
+
+    /// The preparation phase of the real-time iteration (Diehl et al. 2005): after the plan
+    /// is out and before the next state arrives, move the iterate to the state the plan
+    /// predicts for the next tick (`predicted`, from [`Rti::predict`]) and run
+    /// `preparation_iterations` SQP iterations there. The plan in force does not change;
+    /// the next tick starts from the prepared iterate.
+    pub fn prepare_at(&mut self, predicted: &[f64; NX]) -> &Preparation {
+        let start = Instant::now();
+        self.preparation = Preparation::default();
+        // after two failed QPs the next tick restarts from the reference anyway
+        if self.preparation_iterations == 0
+            || !self.initialized
+            || self.failures >= 2
+            || !state_is_plausible(predicted)
+        {
+            return &self.preparation;
+        }
+        let s0 = predicted[ix::T];
+        let mut x0 = *predicted;
+        x0[ix::T] = 0.0;
+        let horizon_m = self.ocp.dims().horizon as f64 * self.ocp.settings().ds_m;
+        if !((s0 - self.it.s0) >= 0.0 && (s0 - self.it.s0) < horizon_m) {
+            return &self.preparation;
+        }
+        // one budget for the tick and the preparation after it: together they must leave
+        // the next tick its slot
+        let deadline = self
+            .tick_budget
+            .map(|b| self.tick_start.unwrap_or(start) + b);
+        if deadline.is_some_and(|d| start >= d) {
+            return &self.preparation;
+        }
+        shift(&self.ocp, &self.it, s0, &mut self.shifted);
+        self.it.copy_from(&self.shifted);
+        for i in 0..self.ocp.dims().chains() {
+            self.it.x[self.ocp.dims().node(i, 0)] = x0;
+        }
+        self.it.u[0] = self.plan.control_at(s0);
+        if self.failures == 1 {
+            // what the next tick would do after the failed QP, done here instead
+            self.restart_particles_from_nominal();
+        }
+        self.prepared = true;
+        self.sqp.set_qp_deadline(deadline);
+        let mut longest = Duration::ZERO;
+        for _ in 0..self.preparation_iterations {
+            let t = Instant::now();
+            if deadline.is_some_and(|d| t + longest > d) {
+                break;
+            }
+            let report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+            longest = longest.max(t.elapsed());
+            self.preparation.sqp_iterations += 1;
+            self.preparation.qp_iterations = report.qp_iterations;
+            self.preparation.qp_failed = report.status == SqpStatus::QpFailed;
+            if report.status == SqpStatus::QpFailed && report.qp_status == QpStatus::MaxTime {
+                break;
+            }
+            // as after a tick: a failed QP counts, a good one clears the count
+            self.failures = if report.status == SqpStatus::QpFailed {
+                self.failures + 1
+            } else {
+                0
+            };
+            if report.status != SqpStatus::IterationLimit || self.failures >= 2 {
+                break;
+            }
+        }
+        self.sqp.set_qp_deadline(None);
+        self.preparation.ns = start.elapsed().as_nanos() as u64;
+        &self.preparation
+    }
+
     /// Wall time a tick may take (module docs); `None`, the default: no limit.
     pub fn set_tick_budget(&mut self, budget: Option<Duration>) {
         self.tick_budget = budget;
@@ -221,6 +363,7 @@ impl<B: QpBackend> Rti<B> {
     pub fn reset(&mut self) {
         self.initialized = false;
         self.failures = 0;
+        self.prepared = false;
         self.plan.status = PlanStatus::Empty;
         self.sqp.reset_penalty();
     }
@@ -243,8 +386,10 @@ impl<B: QpBackend> Rti<B> {
     /// the unwrapped path position `s` \[m\]). Returns the plan in force after the tick.
     pub fn tick(&mut self, state: &[f64; NX]) -> &Plan {
         let start = Instant::now();
+        self.tick_start = Some(start);
         if !state_is_plausible(state) {
             self.plan.status = PlanStatus::HeldInvalidState;
+            self.plan.prediction_error = None;
             self.plan.sqp_iterations = 0;
             self.plan.over_budget = false;
             self.plan.tick_ns = start.elapsed().as_nanos() as u64;
@@ -261,7 +406,17 @@ impl<B: QpBackend> Rti<B> {
             self.reference.at(s0).u
         };
         let horizon_m = n as f64 * ds;
-        let in_reach = (s0 - self.it.s0) >= 0.0 && (s0 - self.it.s0) < horizon_m;
+        // a prepared iterate sits where the car was predicted to be, possibly a little ahead
+        let behind = if self.prepared { -ds } else { 0.0 };
+        self.plan.prediction_error = self.prepared.then(|| {
+            let assumed = &self.it.x[self.ocp.dims().node(0, 0)];
+            let scale = &self.ocp.scale().x;
+            (0..ix::T)
+                .map(|r| ((state[r] - assumed[r]) / scale[r]).abs())
+                .fold(0.0, f64::max)
+        });
+        self.prepared = false;
+        let in_reach = (s0 - self.it.s0) >= behind && (s0 - self.it.s0) < horizon_m;
         if self.initialized && in_reach && self.failures < 2 {
             shift(&self.ocp, &self.it, s0, &mut self.shifted);
             self.it.copy_from(&self.shifted);

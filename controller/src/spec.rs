@@ -115,6 +115,9 @@ pub struct ControllerSpec {
     pub backend: BackendKind,
     /// SQP iterations per tick (1: the paper's real-time iteration).
     pub iterations_per_tick: usize,
+    /// SQP iterations of the preparation phase between ticks, at the state the plan
+    /// predicts for the next one ([`Rti::prepare_at`]); 0: none.
+    pub preparation_iterations: usize,
     /// Whether the plans ask the actuator to track them with their feedback law
     /// (`shared_types::plan_flags::FEEDBACK`).
     pub plan_feedback: bool,
@@ -218,6 +221,7 @@ impl ControllerSpec {
             sqp: SqpSettings::default(),
             backend: BackendKind::default(),
             iterations_per_tick: 1,
+            preparation_iterations: 0,
             plan_feedback: false,
             tick_budget: None,
         }
@@ -306,6 +310,7 @@ fn build_with<B: QpBackend + 'static>(
     )?;
     let mut rti: Rti<B> = Rti::new(ocp, reference.clone(), backend, spec.sqp)?;
     rti.set_iterations_per_tick(spec.iterations_per_tick);
+    rti.set_preparation_iterations(spec.preparation_iterations);
     rti.set_plan_feedback(spec.plan_feedback);
     rti.set_tick_budget(spec.tick_budget);
     if thetas.len() == 1 {

@@ -27,26 +27,34 @@ fn nominal_tick_allocates_only_inside_clarabel() {
         SqpSettings::default(),
     )
     .unwrap();
+    // one preparation iteration between ticks, which must not allocate either
+    rti.set_preparation_iterations(1);
 
     // The state advances along the racing line at 100 Hz, so every tick shifts the plan.
     let state_at = |s: f64| mpc_support::state_on_line(&reference, s);
+    let dt = std::time::Duration::from_millis(10);
     let mut s = 10.0;
     for _ in 0..20 {
         rti.tick(&state_at(s));
+        rti.prepare_at(&rti.predict(dt).unwrap());
         s += 0.25;
     }
     let ticks = 500;
-    let (fresh, total) = alloc_counter::count(|| {
-        let mut fresh = 0;
+    let ((fresh, prepared), total) = alloc_counter::count(|| {
+        let (mut fresh, mut prepared) = (0, 0);
         for _ in 0..ticks {
             if rti.tick(&state_at(s)).status.is_fresh() {
                 fresh += 1;
             }
+            if let Some(x) = rti.predict(dt) {
+                prepared += rti.prepare_at(&x).sqp_iterations as usize;
+            }
             s += 0.25;
         }
-        fresh
+        (fresh, prepared)
     });
     assert_eq!(fresh, ticks, "every tick should plan");
+    assert_eq!(prepared, ticks, "every tick should be prepared");
 
     // clarabel alone, on the same QP: its own allocations per solve.
     let mut backend = ClarabelBackend::setup(ocp.dims(), &ClarabelSettings::default()).unwrap();
@@ -61,10 +69,10 @@ fn nominal_tick_allocates_only_inside_clarabel() {
         "clarabel's allocations per solve changed"
     );
 
-    // One QP per tick: everything counted came from inside clarabel.
+    // One QP per tick and one per preparation: everything counted came from inside clarabel.
     assert_eq!(
         total,
-        ticks * CLARABEL_ALLOCATIONS_PER_SOLVE,
+        (ticks + prepared) * CLARABEL_ALLOCATIONS_PER_SOLVE,
         "ramp's own code allocated in a tick"
     );
 }
@@ -86,12 +94,15 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
             ..SqpSettings::default()
         };
         let mut ra = mpc_support::risk_averse_with(&settings, thetas, sqp);
+        ra.rti_mut().set_preparation_iterations(2);
+        let dt = std::time::Duration::from_millis(50);
         // Along the line at 20 Hz (≈ 1.5 m per tick, through turn 1 for M = 10): every tick
         // shifts the plan, and the held ticks after a failed QP must not allocate either.
         let state_at = |s: f64| mpc_support::state_on_line(&reference, s);
         let mut s = 10.0;
         for _ in 0..5 {
             ra.tick(&state_at(s));
+            ra.prepare(dt);
             s += 1.5;
         }
         // The helper thread counts its own allocations (the counter is per thread).
@@ -103,13 +114,14 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
             n
         };
         let helper_before = on_helper(&ra);
-        let (fresh, allocations) = alloc_counter::count(|| {
-            let mut fresh = 0;
+        let ((fresh, prepared), allocations) = alloc_counter::count(|| {
+            let (mut fresh, mut prepared) = (0, 0);
             for _ in 0..ticks {
                 fresh += usize::from(ra.tick(&state_at(s)).status.is_fresh());
+                prepared += usize::from(ra.prepare(dt).sqp_iterations > 0);
                 s += 1.5;
             }
-            fresh
+            (fresh, prepared)
         });
         let helper = on_helper(&ra) - helper_before;
         assert_eq!(
@@ -117,8 +129,9 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
             "M = {m}: the helper thread allocated {helper} times"
         );
         assert!(
-            2 * fresh >= ticks,
-            "M = {m}, {threads} thread(s): only {fresh} of {ticks} ticks planned"
+            2 * fresh >= ticks && 2 * prepared >= ticks,
+            "M = {m}, {threads} thread(s): only {fresh} of {ticks} ticks planned, \
+             {prepared} prepared"
         );
         assert_eq!(
             allocations, 0,

@@ -1,5 +1,6 @@
 //! The `controller` process loop (`ControllerProcess::iterate`: listener wake-up, state
-//! intake, one RTI tick with the condensed IPM, plan message, publish, spans) allocates
+//! intake, one RTI tick with the condensed IPM, plan message, publish, the preparation of
+//! the next tick, spans) allocates
 //! nothing of its own over a thousand steady-state ticks; the only allocations are
 //! iceoryx2's, exactly `IPC_ALLOCATIONS_PER_LOAN` per published plan. A harness on another
 //! node plays the estimator (states along the racing line, notified) and the actuator (drains
@@ -42,7 +43,9 @@ fn drive(name: &str, faults: Option<FaultPlan>, n: u64, warm: u64) -> (Controlle
         ServiceNames::with_prefix(&format!("ramp-test/{}/{name}", std::process::id())).unwrap();
     let (node, _) = ipc::create_node("ctl_under_test", &config).unwrap();
     let (harness, _) = ipc::create_node("ctl_harness", &config).unwrap();
-    let spec = ControllerSpec::new(ControllerKind::Nominal);
+    let mut spec = ControllerSpec::new(ControllerKind::Nominal);
+    // a preparation phase after every published plan, which must not allocate either
+    spec.preparation_iterations = 1;
     let file = ReferenceFile::builtin();
     let reference = file
         .reference("builtin", spec.mpc.planning_margin_m)
@@ -131,6 +134,11 @@ fn drive(name: &str, faults: Option<FaultPlan>, n: u64, warm: u64) -> (Controlle
         process.stats().ticks,
         "a span per tick"
     );
+    assert_eq!(
+        hist.count(hist.id("prepare").unwrap()),
+        process.stats().published,
+        "a preparation per published plan"
+    );
     (process, counted)
 }
 
@@ -154,6 +162,11 @@ fn controller_loop_allocates_only_iceoryx2_loans() {
     );
     assert!(c.health >= 1, "health reports at 10 Hz over the ticks");
     assert_eq!(process.stats().fresh, n - 1);
+    assert_eq!(
+        process.stats().prepared,
+        n - 1,
+        "every plan was followed by a preparation"
+    );
     assert_eq!(process.stats().ticks, 1099);
     assert_eq!(process.fault_stats(), None);
 }

@@ -55,6 +55,10 @@ pub struct Args {
     /// the paper's real-time iteration).
     #[arg(long)]
     pub sqp_iterations: Option<usize>,
+    /// SQP iterations of the preparation phase between ticks, at the state the plan predicts
+    /// for the next tick (default: the controller's, none).
+    #[arg(long)]
+    pub prepare_iterations: Option<usize>,
     /// Shadow mode: write the states the shadow planner ticked on to this file, one tick a
     /// line (8 numbers), to replay them offline (`cargo bench -p controller --bench ra_tick`).
     #[arg(long)]
@@ -109,6 +113,8 @@ pub struct Report {
     pub threads: usize,
     /// SQP iterations per tick.
     pub iterations_per_tick: usize,
+    /// SQP iterations of the preparation phase between ticks (0: none).
+    pub preparation_iterations: usize,
     pub horizon: usize,
     pub rate_hz: f64,
     pub scenario: String,
@@ -123,6 +129,8 @@ pub struct Report {
     pub linearize: Percentiles,
     pub qp_solve: Percentiles,
     pub line_search: Percentiles,
+    /// The preparation phase after each tick, off the latency path (zero without one).
+    pub prepare: Percentiles,
     pub qp_iterations_mean: f64,
     pub qp_iterations_max: u32,
     /// SQP iterations per tick, mean (fewer than `iterations_per_tick` where a tick
@@ -148,6 +156,9 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
         spec.iterations_per_tick = n;
     }
+    if let Some(n) = args.prepare_iterations {
+        spec.preparation_iterations = n;
+    }
     let reference = lab.reference(spec.mpc.planning_margin_m)?;
     let scenario = Scenario::resolve(&args.scenario, world.track.lap_length())
         .context("loading the scenario")?;
@@ -171,6 +182,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         samples: planner.particles(),
         threads: spec.sqp.threads,
         iterations_per_tick: spec.iterations_per_tick,
+        preparation_iterations: spec.preparation_iterations,
         horizon: spec.mpc.horizon,
         rate_hz: rate,
         scenario: args.scenario.clone(),
@@ -187,6 +199,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         linearize: t.stages.linearize,
         qp_solve: t.stages.qp_solve,
         line_search: t.stages.line_search,
+        prepare: t.stages.prepare,
         qp_iterations_mean: t.stages.qp_iterations_mean,
         qp_iterations_max: t.stages.qp_iterations_max,
         sqp_iterations_mean: t.stages.sqp_iterations_mean,
@@ -223,7 +236,8 @@ fn shadow(
         planner.backend_name().to_owned(),
         planner.particles(),
     );
-    let mut sh = Shadow::new(driver, planner, every as u32, capacity);
+    let period = std::time::Duration::from_secs_f64(1.0 / rate);
+    let mut sh = Shadow::new(driver, planner, every as u32, period, capacity);
     let result = run(&lab.world, &run_spec, &mut sh).context("running the closed loop")?;
     let t = sh.times();
     if let Some(path) = &args.dump_states {
@@ -244,6 +258,7 @@ fn shadow(
         samples: particles,
         threads: spec.sqp.threads,
         iterations_per_tick: spec.iterations_per_tick,
+        preparation_iterations: spec.preparation_iterations,
         horizon: spec.mpc.horizon,
         rate_hz: rate,
         scenario: args.scenario.clone(),
@@ -256,6 +271,7 @@ fn shadow(
         linearize: ms(&t.linearize_ns),
         qp_solve: ms(&t.solve_ns),
         line_search: ms(&t.line_search_ns),
+        prepare: ms(&t.prepare_ns),
         qp_iterations_mean: iters.iter().map(|&i| f64::from(i)).sum::<f64>()
             / iters.len().max(1) as f64,
         qp_iterations_max: iters.iter().copied().max().unwrap_or(0),
@@ -296,11 +312,12 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
         return;
     };
     println!(
-        "{} MPC (M = {}, N = {}, {} SQP iteration(s) a tick, {} thread(s)) at {} Hz in shadow mode (the nominal MPC drove), {} lap(s) {}, {} ticks on the same states",
+        "{} MPC (M = {}, N = {}, {} SQP iteration(s) a tick and {} preparing the next, {} thread(s)) at {} Hz in shadow mode (the nominal MPC drove), {} lap(s) {}, {} ticks on the same states",
         first.controller,
         first.samples,
         first.horizon,
         first.iterations_per_tick,
+        first.preparation_iterations,
         first.threads,
         first.rate_hz,
         args.laps,
@@ -318,11 +335,12 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
         head += &format!(" {:>16}", "ratio p50 / p99");
     }
     println!("{head}");
-    let stages: [(&str, Stage); 4] = [
+    let stages: [(&str, Stage); 5] = [
         ("tick", |r| r.tick),
         ("linearize", |r| r.linearize),
         ("QP solve", |r| r.qp_solve),
         ("line search", |r| r.line_search),
+        ("prepare", |r| r.prepare),
     ];
     for (name, stage) in stages {
         let mut line = row(name, &|r| {
@@ -386,12 +404,21 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
     std::fs::write(&json, serde_json::to_string_pretty(reports)?)
         .with_context(|| format!("writing {}", json.display()))?;
     let mut table = format!(
-        "{:>5} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}\n",
-        "M", "ticks", "p50 ms", "p99 ms", "max ms", "QP p50", "lin p50", "QP its"
+        "{:>5} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>9} {:>9}\n",
+        "M",
+        "ticks",
+        "p50 ms",
+        "p99 ms",
+        "max ms",
+        "QP p50",
+        "lin p50",
+        "QP its",
+        "prep p50",
+        "prep p99"
     );
     for r in reports {
         table += &format!(
-            "{:>5} {:>7} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>8.1}\n",
+            "{:>5} {:>7} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>8.1} {:>9.2} {:>9.2}\n",
             r.samples,
             r.ticks,
             r.tick.p50_ms,
@@ -399,7 +426,9 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
             r.tick.max_ms,
             r.qp_solve.p50_ms,
             r.linearize.p50_ms,
-            r.qp_iterations_mean
+            r.qp_iterations_mean,
+            r.prepare.p50_ms,
+            r.prepare.p99_ms
         );
     }
     print!("{table}");
@@ -413,10 +442,11 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
         .filter(|v| v.is_finite())
         .fold(0.0, f64::max);
     let chart = LineChart::new(format!(
-        "risk-averse tick against M: N = {}, {}, {} SQP it. a tick, {} thread(s)",
+        "risk-averse tick against M: N = {}, {}, {} + {} SQP it. a tick, {} thread(s)",
         reports.first().map_or(0, |r| r.horizon),
         reports.first().map_or("", |r| r.backend.as_str()),
         reports.first().map_or(0, |r| r.iterations_per_tick),
+        reports.first().map_or(0, |r| r.preparation_iterations),
         args.threads
     ))
     .x_axis("particles M", "-")
@@ -473,6 +503,7 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
         ("linearize", r.linearize),
         ("QP solve", r.qp_solve),
         ("line search", r.line_search),
+        ("prepare", r.prepare),
     ] {
         println!(
             "{name:<14} {:>9.3} {:>9.3} {:>9.3}",
@@ -576,12 +607,13 @@ fn print_repeated(args: &Args, reports: &[Report]) {
 /// The line that says what ran: controller, sizes, backend, rate, outcome, ticks.
 fn print_heading(args: &Args, r: &Report) {
     println!(
-        "{} MPC (M = {}, N = {}, {}, {} SQP iteration(s) a tick, {} thread(s)) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
+        "{} MPC (M = {}, N = {}, {}, {} SQP iteration(s) a tick and {} preparing the next, {} thread(s)) at {} Hz{}, {} lap(s) {}: {}, {} ticks ({} fresh)",
         r.controller,
         r.samples,
         r.horizon,
         r.backend,
         r.iterations_per_tick,
+        r.preparation_iterations,
         r.threads,
         r.rate_hz,
         if r.shadow {

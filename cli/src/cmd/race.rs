@@ -37,6 +37,10 @@ pub struct Args {
     /// controller's, 1 for the nominal MPCs and 3 for the risk-averse one).
     #[arg(long)]
     pub sqp_iterations: Option<usize>,
+    /// SQP iterations of the preparation phase between ticks, at the state the plan predicts
+    /// for the next tick (default: the controller's, none).
+    #[arg(long)]
+    pub prepare_iterations: Option<usize>,
     /// MPC horizon N (intervals of 3 m; default 32 as in the paper).
     #[arg(long)]
     pub horizon: Option<usize>,
@@ -86,6 +90,9 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
     if let Some(n) = args.sqp_iterations {
         anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
         controller.spec.iterations_per_tick = n;
+    }
+    if let Some(n) = args.prepare_iterations {
+        controller.spec.preparation_iterations = n;
     }
     if args.no_plan_feedback || args.plan_feedback {
         controller.spec.plan_feedback = args.plan_feedback;

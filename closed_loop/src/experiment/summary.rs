@@ -195,6 +195,10 @@ pub struct ControllerInfo {
     pub alpha: Option<f64>,
     pub horizon: usize,
     pub iterations_per_tick: usize,
+    /// SQP iterations of the preparation phase between ticks (0: none; absent in summaries
+    /// written before it existed).
+    #[serde(default)]
+    pub preparation_iterations: usize,
     /// Sideslip weight `Q_β` [1/rad²].
     pub q_beta: f64,
     /// Least rear-wheel-speed gain of the particles' feedback [N m per rad/s] (risk-averse
@@ -221,6 +225,7 @@ impl ControllerInfo {
             alpha: risk_averse.then_some(c.spec.mpc.alpha),
             horizon: c.spec.mpc.horizon,
             iterations_per_tick: c.spec.iterations_per_tick,
+            preparation_iterations: c.spec.preparation_iterations,
             q_beta: c.spec.mpc.weights.q[model::vehicle::ix::BETA],
             wheel_speed_gain_min: risk_averse.then_some(c.spec.lqr.wheel_speed_gain_min),
             plan_feedback: c.spec.plan_feedback,
