@@ -198,9 +198,10 @@ fn bad_names_and_shards_are_clear_errors() {
         }
         assert!(!e.contains("panicked"), "{args:?}: {e}");
     }
-    // `race` overrides: a bad compute delay is refused by the argument parser (exit 2), a
-    // zero iteration count before any run starts (exit 1).
-    let race: [(&[&str], i32, &str); 3] = [
+    // `race` overrides: a bad compute delay or a count that is not a number is refused by the argument
+    // parser (exit 2), a zero iteration count or a NaN tolerance before any run starts
+    // (exit 1).
+    let race: [(&[&str], i32, &str); 5] = [
         (
             &["race", "--compute-delay-ms", "1.5"],
             2,
@@ -208,6 +209,16 @@ fn bad_names_and_shards_are_clear_errors() {
         ),
         (&["race", "--compute-delay-ms", "2000"], 2, "0..=1000"),
         (&["race", "--sqp-iterations", "0"], 1, "--sqp-iterations"),
+        (
+            &["race", "--prediction-tolerance", "nan"],
+            1,
+            "--prediction-tolerance must be at least 0",
+        ),
+        (
+            &["race", "--prepare-iterations", "x"],
+            2,
+            "--prepare-iterations",
+        ),
     ];
     for (args, code, needle) in race {
         let o = Command::new(env!("CARGO_BIN_EXE_ramp"))

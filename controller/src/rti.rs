@@ -155,6 +155,8 @@ pub struct Rti<B: QpBackend> {
     tick_budget: Option<Duration>,
     /// SQP iterations of the preparation phase ([`Rti::prepare_at`]); 0: none.
     preparation_iterations: usize,
+    /// Largest [`Plan::prediction_error`] at which a tick trusts its preparation.
+    prediction_tolerance: f64,
     /// Whether the iterate was prepared at a predicted state since the last tick: the
     /// next tick may then start a little behind it.
     prepared: bool,
@@ -199,6 +201,7 @@ impl<B: QpBackend> Rti<B> {
             iterations_per_tick: 1,
             tick_budget: None,
             preparation_iterations: 0,
+            prediction_tolerance: f64::INFINITY,
             prepared: false,
             preparation: Preparation::default(),
             tick_start: None,
@@ -248,6 +251,15 @@ impl<B: QpBackend> Rti<B> {
     /// SQP iterations of the preparation phase ([`Rti::prepare_at`]; 0, the default: none).
     pub fn set_preparation_iterations(&mut self, n: usize) {
         self.preparation_iterations = n;
+    }
+
+    /// The largest [`Plan::prediction_error`] at which a tick trusts its preparation
+    /// (default ∞). A tick whose state the preparation missed by more, or that was not
+    /// prepared although preparations are on, runs the preparation's SQP iterations itself,
+    /// after its own: they were spent on another state. A negative or NaN tolerance makes
+    /// every tick do so.
+    pub fn set_prediction_tolerance(&mut self, tolerance: f64) {
+        self.prediction_tolerance = tolerance;
     }
 
     /// What the last preparation did.
@@ -439,7 +451,17 @@ impl<B: QpBackend> Rti<B> {
         let mut iterations = 1;
         // the first iteration's share includes the shift: an overestimate, on the safe side
         let mut longest = start.elapsed();
-        for _ in 1..self.iterations_per_tick {
+        // a preparation for another state than this one was wasted: do its work here
+        let missed = !self
+            .plan
+            .prediction_error
+            .is_some_and(|e| e <= self.prediction_tolerance);
+        let per_tick = if self.preparation_iterations > 0 && missed {
+            self.iterations_per_tick + self.preparation_iterations
+        } else {
+            self.iterations_per_tick
+        };
+        for _ in 1..per_tick {
             if report.status != SqpStatus::IterationLimit {
                 break;
             }

@@ -118,6 +118,9 @@ pub struct ControllerSpec {
     /// SQP iterations of the preparation phase between ticks, at the state the plan
     /// predicts for the next one ([`Rti::prepare_at`]); 0: none.
     pub preparation_iterations: usize,
+    /// The largest prediction error at which a tick trusts its preparation
+    /// ([`Rti::set_prediction_tolerance`]); `f64::INFINITY`: always.
+    pub prediction_tolerance: f64,
     /// Whether the plans ask the actuator to track them with their feedback law
     /// (`shared_types::plan_flags::FEEDBACK`).
     pub plan_feedback: bool,
@@ -138,10 +141,22 @@ pub const RISK_AVERSE_Q_BETA: f64 = 10.0;
 /// (docs/mpc.md, "Closed loop", item 5).
 pub const RISK_AVERSE_WHEEL_SPEED_GAIN_MIN: f64 = 1000.0;
 
-/// SQP iterations per tick of the risk-averse MPC. A feasible RA-OCP exists only 3–5 ticks
-/// after the CVaR first bites (`closed_loop/examples/feas_probe.rs`); one iteration per tick
-/// does not keep up with it, three do (docs/mpc.md, "Closed loop").
-pub const RISK_AVERSE_ITERATIONS_PER_TICK: usize = 3;
+/// SQP iterations of the risk-averse MPC's preparation phase, between one tick and the next
+/// ([`crate::rti::Rti::prepare_at`]); the tick itself runs one, the paper's real-time
+/// iteration. A feasible RA-OCP exists only 3–5 ticks after the CVaR first bites
+/// (`closed_loop/examples/feas_probe.rs`): one SQP iteration per period does not keep up with
+/// it, three do. Run in the tick, the three made it 3 times as long; two of them run ahead of
+/// the tick, at the state the plan predicts for it, and complete as many races (docs/mpc.md,
+/// "Preparation and feedback").
+pub const RISK_AVERSE_PREPARATION_ITERATIONS: usize = 2;
+
+/// The largest prediction error (`Plan::prediction_error`, scaled) at which a risk-averse
+/// tick trusts its preparation; a tick that finds the car further from the predicted state
+/// runs the preparation's iterations itself. Typical errors are 0.01–0.05, and 0.15 on the
+/// wet patch. Errors of 0.2–0.9 come when the SQP stalls and the car drifts off its plans:
+/// on a dry lap with only the one iteration there, the car slowed and drifted off the
+/// track (docs/mpc.md, "Preparation and feedback").
+pub const RISK_AVERSE_PREDICTION_TOLERANCE: f64 = 0.2;
 
 /// Relative tolerance (residuals and complementarity gap) to which the condensed IPM solves
 /// the nominal MPCs' QPs; the risk-averse MPC's keep [`CondensedIpmSettings`]' `1e-8`. A
@@ -190,7 +205,7 @@ impl ControllerSpec {
     /// The controller `kind` with its default settings: the paper's, and for the risk-averse
     /// MPC the changes with which it reproduces the paper's result in closed loop
     /// ([`RISK_AVERSE_Q_BETA`], [`RISK_AVERSE_WHEEL_SPEED_GAIN_MIN`],
-    /// [`RISK_AVERSE_ITERATIONS_PER_TICK`]), interpolated backtracking
+    /// [`RISK_AVERSE_PREPARATION_ITERATIONS`]), interpolated backtracking
     /// ([`SqpSettings::interpolate_backtracking`]) and plans tracked with their feedback law
     /// ([`ControllerSpec::plan_feedback`]).
     pub fn new(kind: ControllerKind) -> Self {
@@ -201,7 +216,8 @@ impl ControllerSpec {
                 let mut spec = paper;
                 spec.mpc.weights.q[model::vehicle::ix::BETA] = RISK_AVERSE_Q_BETA;
                 spec.lqr.wheel_speed_gain_min = RISK_AVERSE_WHEEL_SPEED_GAIN_MIN;
-                spec.iterations_per_tick = RISK_AVERSE_ITERATIONS_PER_TICK;
+                spec.preparation_iterations = RISK_AVERSE_PREPARATION_ITERATIONS;
+                spec.prediction_tolerance = RISK_AVERSE_PREDICTION_TOLERANCE;
                 // A trial re-simulates every particle: take fewer of them.
                 spec.sqp.interpolate_backtracking = true;
                 spec.plan_feedback = true;
@@ -222,6 +238,7 @@ impl ControllerSpec {
             backend: BackendKind::default(),
             iterations_per_tick: 1,
             preparation_iterations: 0,
+            prediction_tolerance: f64::INFINITY,
             plan_feedback: false,
             tick_budget: None,
         }
@@ -311,6 +328,7 @@ fn build_with<B: QpBackend + 'static>(
     let mut rti: Rti<B> = Rti::new(ocp, reference.clone(), backend, spec.sqp)?;
     rti.set_iterations_per_tick(spec.iterations_per_tick);
     rti.set_preparation_iterations(spec.preparation_iterations);
+    rti.set_prediction_tolerance(spec.prediction_tolerance);
     rti.set_plan_feedback(spec.plan_feedback);
     rti.set_tick_budget(spec.tick_budget);
     if thetas.len() == 1 {

@@ -140,10 +140,11 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
     }
 }
 
-/// The tick budget's paths (a QP stopped at the deadline, an SQP iteration not started)
-/// allocate nothing either: the shipped risk-averse controller (M = 10, three SQP iterations
-/// a tick) with budgets of a half and a tenth of its tick, measured here (the build
-/// profile's speed and the machine's load vary).
+/// The tick budget's paths (a QP stopped at the deadline, an SQP iteration not started, a
+/// preparation cut short or not started) allocate nothing either: the shipped risk-averse
+/// controller (M = 10, one SQP iteration a tick and two preparing the next) with budgets of
+/// 3/2, a half and a tenth of its tick, measured here (the build profile's speed and the
+/// machine's load vary), which leave its preparation too little time or none.
 #[test]
 fn ticks_cut_by_the_budget_allocate_nothing() {
     use controller::reference::ReferenceFile;
@@ -164,16 +165,20 @@ fn ticks_cut_by_the_budget_allocate_nothing() {
         .unwrap()
     };
     let state_at = |s: f64| mpc_support::state_on_line(&reference, s);
+    let dt = std::time::Duration::from_millis(50);
     let mut free = build(&spec);
     free.prime(&state_at(10.0), 50);
     let mut tick_ns = 0;
     for j in 0..5 {
         tick_ns += free.tick(&state_at(10.0 + 1.5 * j as f64)).tick_ns;
+        free.prepare(dt);
     }
     // half a tick: the later SQP iterations are not started; a tenth: the QP is stopped
-    for share in [2, 10] {
+    // 3/2 of a tick: the tick fits, its preparation is cut short; a half and a tenth: the
+    // QP is stopped, and the preparation does not start
+    for (num, den) in [(3, 2), (1, 2), (1, 10)] {
         let budgeted = ControllerSpec {
-            tick_budget: Some(std::time::Duration::from_nanos(tick_ns / 5 / share)),
+            tick_budget: Some(std::time::Duration::from_nanos(tick_ns * num / 5 / den)),
             ..spec.clone()
         };
         let mut planner = build(&budgeted);
@@ -181,22 +186,27 @@ fn ticks_cut_by_the_budget_allocate_nothing() {
         planner.prime(&state_at(s), 50);
         for _ in 0..5 {
             planner.tick(&state_at(s));
+            planner.prepare(dt);
             s += 1.5;
         }
-        let ((over, fresh), allocations) = alloc_counter::count(|| {
-            let (mut over, mut fresh) = (0, 0);
+        let ((over, fresh, prepared), allocations) = alloc_counter::count(|| {
+            let (mut over, mut fresh, mut prepared) = (0, 0, 0);
             for _ in 0..40 {
                 let plan = planner.tick(&state_at(s));
                 over += usize::from(plan.over_budget);
                 fresh += usize::from(plan.status.is_fresh());
+                prepared += planner.prepare(dt).sqp_iterations as usize;
                 s += 1.5;
             }
-            (over, fresh)
+            (over, fresh, prepared)
         });
-        println!("1/{share} of a tick, 40 ticks: {over} over budget, {fresh} fresh");
+        println!(
+            "{num}/{den} of a tick, 40 ticks: {over} over budget, {fresh} fresh, {prepared} \
+             preparation iterations"
+        );
         assert!(
-            over > 0,
-            "no tick reached the budget: the test tests nothing"
+            prepared < 80 && (over > 0 || num > den),
+            "no tick or preparation reached the budget: the test tests nothing"
         );
         assert_eq!(allocations, 0, "{allocations} allocations in 40 ticks");
     }

@@ -220,3 +220,37 @@ fn the_tick_budget_bounds_the_preparation_too() {
     assert_eq!(Planner::prepare(&mut spent, DT), Preparation::default());
     assert_eq!(spent.iterate(), &before);
 }
+
+/// A tick that finds the car where its preparation assumed runs its one iteration; one that
+/// was not prepared, or finds the car further off than the tolerance, runs the preparation's
+/// iterations too.
+#[test]
+fn a_tick_that_the_prediction_missed_runs_the_preparation_itself() {
+    let mut rti = nominal(2, 1);
+    rti.set_prediction_tolerance(0.2);
+    let reference = rti.reference().clone();
+    // the first tick was not prepared
+    let first = rti.tick(&state_on_line(&reference, 60.0));
+    assert_eq!(first.prediction_error, None);
+    assert_eq!(first.sqp_iterations, 3);
+    // the car where the plan said
+    let mut state = rti.predict(DT).unwrap();
+    Planner::prepare(&mut rti, DT);
+    let hit = rti.tick(&state);
+    assert!(hit.prediction_error.unwrap() < 1e-12, "{hit:?}");
+    assert_eq!(hit.sqp_iterations, 1);
+    // 0.1 m to the side (e's scale is 1 m): within the tolerance
+    state = rti.predict(DT).unwrap();
+    Planner::prepare(&mut rti, DT);
+    state[ix::E] += 0.1;
+    let near = rti.tick(&state);
+    assert!((near.prediction_error.unwrap() - 0.1).abs() < 1e-9);
+    assert_eq!(near.sqp_iterations, 1);
+    // 0.5 m to the side: missed
+    state = rti.predict(DT).unwrap();
+    Planner::prepare(&mut rti, DT);
+    state[ix::E] += 0.5;
+    let missed = rti.tick(&state);
+    assert!((missed.prediction_error.unwrap() - 0.5).abs() < 1e-9);
+    assert_eq!(missed.sqp_iterations, 3);
+}

@@ -33,14 +33,19 @@ pub struct Args {
     /// Controller rate [Hz] (default: the paper's, 100 Hz nominal, 20 Hz risk-averse).
     #[arg(long)]
     pub rate_hz: Option<f64>,
-    /// SQP iterations per controller tick (1: the paper's real-time iteration; default: the
-    /// controller's, 1 for the nominal MPCs and 3 for the risk-averse one).
+    /// SQP iterations per controller tick (default 1, the paper's real-time iteration).
     #[arg(long)]
     pub sqp_iterations: Option<usize>,
     /// SQP iterations of the preparation phase between ticks, at the state the plan predicts
-    /// for the next tick (default: the controller's, none).
+    /// for the next tick (default: the controller's, 0 for the nominal MPCs and 2 for the
+    /// risk-averse one).
     #[arg(long)]
     pub prepare_iterations: Option<usize>,
+    /// The largest prediction error (scaled) at which a tick trusts its preparation; a tick
+    /// that misses by more runs the preparation's iterations itself (default: the
+    /// controller's, 0.2 for the risk-averse MPC; `inf`: always trust it).
+    #[arg(long)]
+    pub prediction_tolerance: Option<f64>,
     /// MPC horizon N (intervals of 3 m; default 32 as in the paper).
     #[arg(long)]
     pub horizon: Option<usize>,
@@ -93,6 +98,13 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
     }
     if let Some(n) = args.prepare_iterations {
         controller.spec.preparation_iterations = n;
+    }
+    if let Some(t) = args.prediction_tolerance {
+        anyhow::ensure!(
+            t >= 0.0,
+            "--prediction-tolerance must be at least 0 (inf: always trust the preparation), got {t}"
+        );
+        controller.spec.prediction_tolerance = t;
     }
     if args.no_plan_feedback || args.plan_feedback {
         controller.spec.plan_feedback = args.plan_feedback;
