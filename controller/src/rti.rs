@@ -34,7 +34,7 @@ use model::{NU, NX};
 use crate::ocp::{Iterate, Ocp};
 use crate::qp::{QpBackend, QpStatus, SetupError};
 use crate::reference::Reference;
-use crate::sqp::{Sqp, SqpSettings, SqpStatus, StageTimes};
+use crate::sqp::{Sqp, SqpSettings, SqpStatus, StageTimes, StepReport};
 
 /// Status of a plan. `#[repr(u8)]` so it can ride in messages.
 #[repr(u8)]
@@ -320,16 +320,9 @@ impl<B: QpBackend> Rti<B> {
         if deadline.is_some_and(|d| start >= d) {
             return &self.preparation;
         }
-        shift(&self.ocp, &self.it, s0, &mut self.shifted);
-        self.it.copy_from(&self.shifted);
-        for i in 0..self.ocp.dims().chains() {
-            self.it.x[self.ocp.dims().node(i, 0)] = x0;
-        }
-        self.it.u[0] = self.plan.control_at(s0);
-        if self.failures == 1 {
-            // what the next tick would do after the failed QP, done here instead
-            self.restart_particles_from_nominal();
-        }
+        // after a failed QP this restarts the particles, as the next tick would have
+        self.shift_to(s0);
+        self.set_initial_node(&x0, self.plan.control_at(s0));
         self.prepared = true;
         self.sqp.set_qp_deadline(deadline);
         let mut longest = Duration::ZERO;
@@ -346,12 +339,7 @@ impl<B: QpBackend> Rti<B> {
             if report.status == SqpStatus::QpFailed && report.qp_status == QpStatus::MaxTime {
                 break;
             }
-            // as after a tick: a failed QP counts, a good one clears the count
-            self.failures = if report.status == SqpStatus::QpFailed {
-                self.failures + 1
-            } else {
-                0
-            };
+            self.failures = self.failures_after(&report);
             if report.status != SqpStatus::IterationLimit || self.failures >= 2 {
                 break;
             }
@@ -430,18 +418,11 @@ impl<B: QpBackend> Rti<B> {
         self.prepared = false;
         let in_reach = (s0 - self.it.s0) >= behind && (s0 - self.it.s0) < horizon_m;
         if self.initialized && in_reach && self.failures < 2 {
-            shift(&self.ocp, &self.it, s0, &mut self.shifted);
-            self.it.copy_from(&self.shifted);
-            if self.failures == 1 {
-                self.restart_particles_from_nominal();
-            }
+            self.shift_to(s0);
         } else {
             self.warm_start_from_reference(s0, &x_init);
         }
-        for i in 0..self.ocp.dims().chains() {
-            self.it.x[self.ocp.dims().node(i, 0)] = x_init;
-        }
-        self.it.u[0] = u_init;
+        self.set_initial_node(&x_init, u_init);
 
         let deadline = self.tick_budget.map(|b| start + b);
         self.sqp.set_qp_deadline(deadline);
@@ -489,12 +470,7 @@ impl<B: QpBackend> Rti<B> {
         for k in 0..=n {
             self.plan.x[k] = self.it.x[self.ocp.dims().node(0, k)];
         }
-        self.failures =
-            if report.status == SqpStatus::QpFailed && report.qp_status != QpStatus::MaxTime {
-                self.failures.saturating_add(1)
-            } else {
-                0
-            };
+        self.failures = self.failures_after(&report);
         self.plan.status = match report.status {
             SqpStatus::Converged => PlanStatus::Converged,
             SqpStatus::IterationLimit => PlanStatus::Updated,
@@ -511,6 +487,35 @@ impl<B: QpBackend> Rti<B> {
         self.plan.over_budget = over_budget;
         self.plan.tick_ns = start.elapsed().as_nanos() as u64;
         &self.plan
+    }
+
+    /// The iterate shifted to `s0`; after one failed QP its particles restart from the
+    /// nominal.
+    fn shift_to(&mut self, s0: f64) {
+        shift(&self.ocp, &self.it, s0, &mut self.shifted);
+        self.it.copy_from(&self.shifted);
+        if self.failures == 1 {
+            self.restart_particles_from_nominal();
+        }
+    }
+
+    /// Node 0 of every chain set to `x0` (time zero) and the control being applied, `u0`.
+    fn set_initial_node(&mut self, x0: &[f64; NX], u0: [f64; NU]) {
+        for i in 0..self.ocp.dims().chains() {
+            self.it.x[self.ocp.dims().node(i, 0)] = *x0;
+        }
+        self.it.u[0] = u0;
+    }
+
+    /// The count of consecutive failed QPs after an SQP iteration that reported `report`:
+    /// one more after a failed QP, none after a good one or one that ran out of time (late,
+    /// not wrong).
+    fn failures_after(&self, report: &StepReport) -> u32 {
+        if report.status == SqpStatus::QpFailed && report.qp_status != QpStatus::MaxTime {
+            self.failures.saturating_add(1)
+        } else {
+            0
+        }
     }
 
     /// Every particle chain and the risk variables restart from the nominal chain (the
