@@ -63,3 +63,45 @@ impl TickBudgetArg {
             .transpose()
     }
 }
+
+/// `--sqp-iterations`, `--prepare-iterations`, `--prediction-tolerance`: how a controller
+/// spends its SQP iterations between the tick and the preparation after it
+/// (`controller::rti`, "Preparation and feedback").
+#[derive(Clone, Copy, Debug, Default, clap::Args)]
+pub struct IterationArgs {
+    /// SQP iterations per controller tick (default 1, the paper's real-time iteration).
+    #[arg(long)]
+    pub sqp_iterations: Option<usize>,
+    /// SQP iterations of the preparation phase between ticks, at the state the plan predicts
+    /// for the next tick (default: the controller's, 0 for the nominal MPCs and 2 for the
+    /// risk-averse one).
+    #[arg(long)]
+    pub prepare_iterations: Option<usize>,
+    /// The largest prediction error (scaled) at which a tick trusts its preparation; a tick
+    /// that misses by more runs the preparation's iterations itself (default: the
+    /// controller's, 0.2 for the risk-averse MPC; `inf`: always trust it).
+    #[arg(long)]
+    pub prediction_tolerance: Option<f64>,
+}
+
+impl IterationArgs {
+    /// Override `spec`'s defaults with the flags given, or a clear error for a bad value.
+    pub fn apply(&self, spec: &mut controller::spec::ControllerSpec) -> anyhow::Result<()> {
+        if let Some(n) = self.sqp_iterations {
+            anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
+            spec.iterations_per_tick = n;
+        }
+        if let Some(n) = self.prepare_iterations {
+            spec.preparation_iterations = n;
+        }
+        if let Some(t) = self.prediction_tolerance {
+            anyhow::ensure!(
+                t >= 0.0,
+                "--prediction-tolerance must be at least 0 (inf: always trust the \
+                 preparation), got {t}"
+            );
+            spec.prediction_tolerance = t;
+        }
+        Ok(())
+    }
+}

@@ -9,7 +9,7 @@ use closed_loop::{
 use model::scenario::Scenario;
 use serde::Serialize;
 
-use crate::cmd::args::{TickBudgetArg, VehicleArg};
+use crate::cmd::args::{IterationArgs, TickBudgetArg, VehicleArg};
 use crate::plot::{LineChart, Series};
 
 /// Measure tick latency (p50/p99/max) and where it goes over closed-loop laps on the plant.
@@ -51,19 +51,8 @@ pub struct Args {
     /// one helper thread, see `controller::worker`; the plans are the same).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
-    /// SQP iterations per tick (default 1, the paper's real-time iteration).
-    #[arg(long)]
-    pub sqp_iterations: Option<usize>,
-    /// SQP iterations of the preparation phase between ticks, at the state the plan predicts
-    /// for the next tick (default: the controller's, 0 for the nominal MPCs and 2 for the
-    /// risk-averse one).
-    #[arg(long)]
-    pub prepare_iterations: Option<usize>,
-    /// The largest prediction error (scaled) at which a tick trusts its preparation; a tick
-    /// that misses by more runs the preparation's iterations itself (default: the
-    /// controller's, 0.2 for the risk-averse MPC; `inf`: always trust it).
-    #[arg(long)]
-    pub prediction_tolerance: Option<f64>,
+    #[command(flatten)]
+    pub iterations: IterationArgs,
     /// Shadow mode: write the states the shadow planner ticked on to this file, one tick a
     /// line (8 numbers), to replay them offline (`cargo bench -p controller --bench ra_tick`).
     #[arg(long)]
@@ -157,20 +146,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
     spec.backend = backend;
     spec.sqp.threads = args.threads;
     spec.tick_budget = args.tick_budget.budget()?;
-    if let Some(n) = args.sqp_iterations {
-        anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
-        spec.iterations_per_tick = n;
-    }
-    if let Some(n) = args.prepare_iterations {
-        spec.preparation_iterations = n;
-    }
-    if let Some(t) = args.prediction_tolerance {
-        anyhow::ensure!(
-            t >= 0.0,
-            "--prediction-tolerance must be at least 0 (inf: always trust the preparation), got {t}"
-        );
-        spec.prediction_tolerance = t;
-    }
+    args.iterations.apply(&mut spec)?;
     let reference = lab.reference(spec.mpc.planning_margin_m)?;
     let scenario = Scenario::resolve(&args.scenario, world.track.lap_length())
         .context("loading the scenario")?;

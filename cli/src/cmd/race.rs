@@ -7,7 +7,7 @@ use anyhow::Context;
 use closed_loop::experiment::{ControllerConfig, Lab, PerturbationRange, Plan, Record, Summary};
 use closed_loop::{BackendKind, ComputeDelay, ControllerKind};
 
-use crate::cmd::args::{TickBudgetArg, VehicleArg};
+use crate::cmd::args::{IterationArgs, TickBudgetArg, VehicleArg};
 use crate::cmd::experiment::{print_progress, scenarios, summary_text, write_json};
 
 /// Race a controller on a scenario: `--runs` runs of `--laps` flying laps each. With more than
@@ -33,19 +33,8 @@ pub struct Args {
     /// Controller rate [Hz] (default: the paper's, 100 Hz nominal, 20 Hz risk-averse).
     #[arg(long)]
     pub rate_hz: Option<f64>,
-    /// SQP iterations per controller tick (default 1, the paper's real-time iteration).
-    #[arg(long)]
-    pub sqp_iterations: Option<usize>,
-    /// SQP iterations of the preparation phase between ticks, at the state the plan predicts
-    /// for the next tick (default: the controller's, 0 for the nominal MPCs and 2 for the
-    /// risk-averse one).
-    #[arg(long)]
-    pub prepare_iterations: Option<usize>,
-    /// The largest prediction error (scaled) at which a tick trusts its preparation; a tick
-    /// that misses by more runs the preparation's iterations itself (default: the
-    /// controller's, 0.2 for the risk-averse MPC; `inf`: always trust it).
-    #[arg(long)]
-    pub prediction_tolerance: Option<f64>,
+    #[command(flatten)]
+    pub iterations: IterationArgs,
     /// MPC horizon N (intervals of 3 m; default 32 as in the paper).
     #[arg(long)]
     pub horizon: Option<usize>,
@@ -92,20 +81,7 @@ pub fn races(args: &Args) -> anyhow::Result<(Vec<Record>, Summary)> {
     let lab = Lab::builtin(args.vehicle.load()?)?;
     let mut controller = ControllerConfig::paper(kind);
     controller.spec.backend = backend;
-    if let Some(n) = args.sqp_iterations {
-        anyhow::ensure!(n >= 1, "--sqp-iterations must be at least 1");
-        controller.spec.iterations_per_tick = n;
-    }
-    if let Some(n) = args.prepare_iterations {
-        controller.spec.preparation_iterations = n;
-    }
-    if let Some(t) = args.prediction_tolerance {
-        anyhow::ensure!(
-            t >= 0.0,
-            "--prediction-tolerance must be at least 0 (inf: always trust the preparation), got {t}"
-        );
-        controller.spec.prediction_tolerance = t;
-    }
+    args.iterations.apply(&mut controller.spec)?;
     if args.no_plan_feedback || args.plan_feedback {
         controller.spec.plan_feedback = args.plan_feedback;
     }
