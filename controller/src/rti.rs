@@ -271,7 +271,7 @@ impl<B: QpBackend> Rti<B> {
     /// unwrapped `s`): its nominal states interpolated in their time, or `None` without a
     /// plan or when `dt` lies beyond its horizon.
     pub fn predict(&self, dt: Duration) -> Option<[f64; NX]> {
-        if self.plan.status == PlanStatus::Empty || !self.initialized {
+        if !self.initialized {
             return None;
         }
         let t = dt.as_secs_f64();
