@@ -463,6 +463,18 @@ impl Ocp {
         s0 + k as f64 * self.settings.ds_m
     }
 
+    /// `dx/ds` of the nominal model (tire parameters `θ⁰`) at path state `x`, control `u` and
+    /// path position `s` on `reference`.
+    pub fn nominal_path_derivative(
+        &self,
+        x: &[f64; NX],
+        u: &[f64; NU],
+        reference: &Reference,
+        s: f64,
+    ) -> [f64; NX] {
+        vehicle::path_derivative(&self.veh, x, u, &self.theta[0], reference.kappa(s))
+    }
+
     /// The control applied along chain `i` at node `k`: `ū_k − K^i_k (x^i_k − x̄_k)`, held
     /// within the actuator limits (see [`Ocp::chain_control_and_slope`]).
     pub fn chain_control(&self, it: &Iterate, i: usize, k: usize) -> [f64; NU] {
@@ -1155,6 +1167,34 @@ impl Ocp {
             for r in 0..NU {
                 qp.link_u[r] = -(it.u[n][r] - it.u[0][r]) / self.scale.u[r];
             }
+        }
+    }
+
+    /// After node 0 of every chain moved (the state ticked on differs a little from the one
+    /// `qp` was linearized at), rewrite what depends on it: the right-hand sides of every
+    /// chain's interval 0. Node 0 is fixed in the QP (`Δx_0 = 0`, `Δū_0 = 0`), so its
+    /// Jacobians enter nothing, and the other nodes, the controls and the risk variables are
+    /// where they were: `qp` is then what [`Ocp::linearize_on`] gives at `it`, without the
+    /// particles re-simulated from the new node 0 (their interval-0 defects stay in the QP).
+    /// `2 (1 + M)` model evaluations; allocates nothing.
+    pub fn linearize_initial_intervals(&self, it: &Iterate, reference: &Reference, qp: &mut MpcQp) {
+        debug_assert_eq!(qp.dims, self.dims);
+        let (k0, k1) = (self.s_node(it.s0, 0), self.s_node(it.s0, 1));
+        let (kappa0, kappa1) = (reference.kappa(k0), reference.kappa(k1));
+        for i in 0..=self.dims.particles {
+            let (a, b) = (&it.x[self.dims.node(i, 0)], &it.x[self.dims.node(i, 1)]);
+            let (u0, u1) = (self.chain_control(it, i, 0), self.chain_control(it, i, 1));
+            let xp0 = vehicle::path_derivative(&self.veh, a, &u0, &self.theta[i], kappa0);
+            let xp1 = vehicle::path_derivative(&self.veh, b, &u1, &self.theta[i], kappa1);
+            let f = trapezoid::residual_from_nodes(
+                self.settings.ds_m,
+                a,
+                b,
+                &VecX::from(xp0),
+                &VecX::from(xp1),
+            );
+            qp.dynamics[self.dims.interval(i, 0)].rhs =
+                -VecX::from_fn(|r, _| (1.0 / self.scale.x[r]) * f[r]);
         }
     }
 

@@ -1,8 +1,9 @@
 //! The risk-averse tick's fast paths compute what the plain ones do: two threads plan
 //! bit-identically to one, the fused shoot-and-linearize gives the iterate and the QP of
 //! simulate → settle → linearize, bit for bit, the line-search trials' chord simulation
-//! finds full Newton's particles to the Newton tolerance, and trials stopped at the merit
-//! bound leave the SQP's steps bit for bit as they were.
+//! finds full Newton's particles to the Newton tolerance, trials stopped at the merit
+//! bound leave the SQP's steps bit for bit as they were, and a QP whose node 0 moved after
+//! it was linearized needs only its initial intervals redone.
 
 mod mpc_support;
 
@@ -123,6 +124,60 @@ fn max_particle_defect(ocp: &Ocp, it: &Iterate, reference: &Reference) -> f64 {
         .iter()
         .map(|v| v.amax())
         .fold(0.0, f64::max)
+}
+
+/// The prepared tick's shortcut (`Ocp::linearize_initial_intervals`): after node 0 moves,
+/// updating a linearization's initial intervals gives the QP a fresh linearization at the
+/// moved iterate gives, in every block the QP reads (node 0 is fixed in it).
+#[test]
+fn a_moved_node_0_needs_only_its_initial_intervals_relinearized() {
+    let (ra, reference) = warmed_up(4, 5);
+    let mut ocp = ra.rti().ocp().clone();
+    let it = ra.rti().iterate().clone();
+    let dims = *ocp.dims();
+    let mut updated = MpcQp::new(dims).unwrap();
+    ocp.linearize(&it, &reference, &mut updated);
+    let before = updated.clone();
+    // the car a little faster, further left and turned, as a tick finds it
+    let mut moved = it.clone();
+    for i in 0..dims.chains() {
+        let x = &mut moved.x[dims.node(i, 0)];
+        x[model::vehicle::ix::V] += 0.4;
+        x[model::vehicle::ix::E] += 0.15;
+        x[model::vehicle::ix::D_PHI] -= 0.01;
+    }
+    ocp.linearize_initial_intervals(&moved, &reference, &mut updated);
+    let mut fresh = MpcQp::new(dims).unwrap();
+    ocp.linearize(&moved, &reference, &mut fresh);
+    let close = |a: &VecX, b: &VecX| (a - b).amax() <= 1e-12 * (1.0 + b.amax());
+    for i in 0..dims.chains() {
+        for k in 0..dims.horizon {
+            let l = dims.interval(i, k);
+            let (u, f, b) = (
+                &updated.dynamics[l],
+                &fresh.dynamics[l],
+                &before.dynamics[l],
+            );
+            assert!(close(&u.rhs, &f.rhs), "rhs of chain {i} interval {k}");
+            // what Δx_0 = 0 and Δū_0 = 0 leave the QP to read of interval 0
+            assert_eq!((u.c, u.d, u.dn), (f.c, f.d, f.dn), "chain {i} interval {k}");
+            if k == 0 {
+                assert!((u.rhs - b.rhs).amax() > 1e-3, "chain {i}: the move shows");
+            } else {
+                assert_eq!(u, f, "chain {i} interval {k}");
+            }
+        }
+    }
+    // and the rest of the QP but node 0's unread state gradient is the same
+    let mut rest = updated.clone();
+    rest.dynamics.clone_from(&fresh.dynamics);
+    for i in 0..dims.chains() {
+        rest.gx[dims.node(i, 0)] = fresh.gx[dims.node(i, 0)];
+    }
+    assert!(
+        rest == fresh,
+        "the QPs differ beyond their initial intervals"
+    );
 }
 
 #[test]
