@@ -137,6 +137,9 @@ pub struct Sqp<B: QpBackend> {
     settings: SqpSettings,
     /// The helper thread of `settings.threads = 2`.
     worker: Option<Worker>,
+    /// Whether the backend has prepared or solved `qp` since its matrices were last written,
+    /// so that a solve of it with other vectors may be [`QpBackend::solve_prepared`].
+    matrices_seen: bool,
 }
 
 /// The next trial's step after `alpha` failed the merit test with `φ(α) − φ(0) = rise` and
@@ -205,6 +208,7 @@ impl<B: QpBackend> Sqp<B> {
             penalty: settings.penalty_min,
             settings,
             worker,
+            matrices_seen: false,
         })
     }
 
@@ -247,42 +251,89 @@ impl<B: QpBackend> Sqp<B> {
         self.penalty = self.settings.penalty_min;
     }
 
-    /// One SQP iteration from `it`, which is updated in place (unchanged when the QP fails).
+    /// One SQP iteration from `it`, which is updated in place (unchanged when the QP fails):
+    /// [`Sqp::linearize`] and [`Sqp::step_linearized`].
     pub fn step(&mut self, ocp: &mut Ocp, it: &mut Iterate, reference: &Reference) -> StepReport {
-        let mut times = StageTimes::default();
-        let mut report = StepReport {
-            status: SqpStatus::InfeasibleStart,
-            qp_status: QpStatus::InvalidData,
-            qp_iterations: 0,
-            alpha: 0.0,
-            step_norm: 0.0,
-            penalty: self.penalty,
-            trials: 0,
-            trials_stopped: 0,
-            particles_lost: 0,
-            eval: Evaluation::default(),
-            times,
-        };
         if !it.is_finite() {
-            return report;
+            return self.infeasible_start();
         }
         let t = Instant::now();
-        let span = tracing::info_span!("sqp.linearize").entered();
-        let shoot = self.settings.shoot_particles && ocp.dims().particles > 0;
-        if shoot {
-            report.particles_lost =
-                ocp.shoot_and_linearize(it, reference, &mut self.qp, self.worker.as_ref()) as u32;
+        let lost = self.linearize(ocp, it, reference);
+        self.step_linearized(ocp, it, reference, lost, elapsed_ns(t))
+    }
+
+    /// The first stage of [`Sqp::step`]: linearize at `it` into the QP that the next
+    /// [`Sqp::step_linearized`] solves. With particle shooting the particles are re-simulated
+    /// first (so `it` changes); returns how many of them were lost.
+    pub fn linearize(&mut self, ocp: &mut Ocp, it: &mut Iterate, reference: &Reference) -> u32 {
+        let _span = tracing::info_span!("sqp.linearize").entered();
+        self.matrices_seen = false;
+        if self.shoots(ocp) {
+            ocp.shoot_and_linearize(it, reference, &mut self.qp, self.worker.as_ref()) as u32
         } else {
             ocp.linearize_on(it, reference, &mut self.qp, self.worker.as_ref());
+            0
         }
-        drop(span);
-        times.linearize_ns = elapsed_ns(t);
+    }
+
+    /// After `it`'s node 0 moved, bring the QP linearized there up to date
+    /// ([`Ocp::linearize_initial_intervals`]): the QP is then the one [`Sqp::linearize`]
+    /// would give at `it` without re-simulating the particles.
+    pub fn linearize_initial_intervals(&mut self, ocp: &Ocp, it: &Iterate, reference: &Reference) {
+        let _span = tracing::info_span!("sqp.linearize").entered();
+        ocp.linearize_initial_intervals(it, reference, &mut self.qp);
+    }
+
+    /// Do now the QP backend's work that depends on the last linearization's matrices alone
+    /// ([`QpBackend::prepare_matrices`]: condensing), which the next solve then skips as long
+    /// as only vectors change ([`Sqp::linearize_initial_intervals`]).
+    pub fn prepare_qp(&mut self) {
+        let _span = tracing::info_span!("sqp.prepare_qp").entered();
+        self.backend
+            .prepare_matrices(&self.qp, self.worker.as_ref());
+        self.matrices_seen = true;
+    }
+
+    /// The QP solved into `sol`: by [`QpBackend::solve_prepared`] when the backend has seen
+    /// its matrices (the SQP alone writes them, so it knows).
+    fn solve_qp(&mut self, soc: bool) -> QpStatus {
+        let sol = if soc {
+            &mut self.sol_soc
+        } else {
+            &mut self.sol
+        };
+        let worker = self.worker.as_ref();
+        let status = if self.matrices_seen {
+            self.backend.solve_prepared(&self.qp, sol, worker)
+        } else {
+            self.backend.solve_on(&self.qp, sol, worker)
+        };
+        self.matrices_seen = true;
+        status
+    }
+
+    /// The rest of an SQP iteration from `it` on the QP as last linearized there: solve it,
+    /// choose the penalty, search the line and move. `lost` is the particle count the
+    /// linearization lost and `linearize_ns` its time, for the report.
+    pub fn step_linearized(
+        &mut self,
+        ocp: &mut Ocp,
+        it: &mut Iterate,
+        reference: &Reference,
+        lost: u32,
+        linearize_ns: u64,
+    ) -> StepReport {
+        let mut times = StageTimes {
+            linearize_ns,
+            ..StageTimes::default()
+        };
+        let mut report = self.infeasible_start();
+        report.particles_lost = lost;
+        let shoot = self.shoots(ocp);
 
         let t = Instant::now();
         let span = tracing::info_span!("sqp.qp_solve").entered();
-        let qp_status = self
-            .backend
-            .solve_on(&self.qp, &mut self.sol, self.worker.as_ref());
+        let qp_status = self.solve_qp(false);
         drop(span);
         times.solve_ns = elapsed_ns(t);
         report.qp_status = qp_status;
@@ -347,14 +398,13 @@ impl<B: QpBackend> Sqp<B> {
             }
             eval = ocp.evaluate(&self.trial, reference);
             let mut phi = eval.cost + nu * eval.violation;
-            let armijo = |phi: f64, a: f64| {
-                phi.is_finite() && phi <= phi0 + self.settings.armijo * a * slope.min(0.0)
-            };
+            let eta = self.settings.armijo;
+            let armijo =
+                |phi: f64, a: f64| phi.is_finite() && phi <= phi0 + eta * a * slope.min(0.0);
             if attempt == 0 && !armijo(phi, 1.0) && self.settings.second_order_correction {
+                // new right-hand sides, the same matrices
                 ocp.second_order_correction(&self.trial, reference, &mut self.qp);
-                let soc_status =
-                    self.backend
-                        .solve_on(&self.qp, &mut self.sol_soc, self.worker.as_ref());
+                let soc_status = self.solve_qp(true);
                 if soc_status.is_usable() {
                     ocp.apply_step(it, &self.sol_soc, 1.0, &mut self.trial);
                     let soc_eval = ocp.evaluate(&self.trial, reference);
@@ -398,6 +448,28 @@ impl<B: QpBackend> Sqp<B> {
         report.eval = eval;
         report.times = times;
         report
+    }
+
+    /// The report of an iteration that did nothing: the iterate holds a non-finite number.
+    fn infeasible_start(&self) -> StepReport {
+        StepReport {
+            status: SqpStatus::InfeasibleStart,
+            qp_status: QpStatus::InvalidData,
+            qp_iterations: 0,
+            alpha: 0.0,
+            step_norm: 0.0,
+            penalty: self.penalty,
+            trials: 0,
+            trials_stopped: 0,
+            particles_lost: 0,
+            eval: Evaluation::default(),
+            times: StageTimes::default(),
+        }
+    }
+
+    /// Whether the particles are shot ([`SqpSettings::shoot_particles`], with particles).
+    fn shoots(&self, ocp: &Ocp) -> bool {
+        self.settings.shoot_particles && ocp.dims().particles > 0
     }
 
     /// Iterate to convergence or the iteration limit (offline use). Returns the last

@@ -747,3 +747,113 @@ fn the_nominal_controllers_tolerance_solves_to_that_tolerance_in_fewer_iteration
     println!("iterations: 1e-8 {it_default}, nominal tolerance {it_loose}");
     assert!(it_loose < it_default, "1e-8 {it_default}, loose {it_loose}");
 }
+
+/// `a` and `b` the same to the bit: status, iterations, objective and every primal and dual.
+fn assert_same_solve(
+    what: &str,
+    (sa, a): (QpStatus, &QpSolution),
+    (sb, b): (QpStatus, &QpSolution),
+) {
+    assert_eq!(sa, sb, "{what}: status");
+    assert_eq!(a.iterations, b.iterations, "{what}: iterations");
+    assert!(
+        a.objective.to_bits() == b.objective.to_bits() || a.objective.is_nan(),
+        "{what}: objective {} against {}",
+        a.objective,
+        b.objective
+    );
+    assert_eq!(max_diff(a, b), 0.0, "{what}: the solutions differ");
+}
+
+/// `qp` with the vectors of `other` (the dynamics' right-hand sides, the gradients, the
+/// control bounds and the rows' right-hand sides) and its own matrices.
+fn with_vectors_of(qp: &MpcQp, other: &MpcQp) -> MpcQp {
+    let mut out = qp.clone();
+    for (blk, o) in out.dynamics.iter_mut().zip(&other.dynamics) {
+        blk.rhs = o.rhs;
+    }
+    out.gx.clone_from(&other.gx);
+    out.gu.clone_from(&other.gu);
+    out.u_lo.clone_from(&other.u_lo);
+    out.u_hi.clone_from(&other.u_hi);
+    for (row, o) in out.node_rows.iter_mut().zip(&other.node_rows) {
+        (row.lo, row.hi) = (o.lo, o.hi);
+    }
+    if let (Some(cv), Some(o)) = (&mut out.cvar, &other.cvar) {
+        cv.b_plus.clone_from(&o.b_plus);
+        cv.b_minus.clone_from(&o.b_minus);
+        cv.b_sum = o.b_sum;
+    }
+    out
+}
+
+/// A solve of a QP whose matrices the backend has prepared (`prepare_matrices`) or solved
+/// condenses only its vectors (`solve_prepared`), and gives the whole solve's bits: on random
+/// QPs with every vector changed, warm after a solve and cold after a preparation, and on real
+/// risk-averse QPs whose node 0 moved (the prepared tick's QP).
+#[test]
+fn a_prepared_solve_of_new_vectors_is_the_whole_solve_bit_for_bit() {
+    for m in [0, 3] {
+        let d = dims(6, m, 2);
+        for seed in 200..204 {
+            let (qp, _) = random_qp(&mut rng(seed), d, &Shape::default());
+            let (other, _) = random_qp(&mut rng(seed + 50), d, &Shape::default());
+            let moved = with_vectors_of(&qp, &other);
+            let what = format!("M = {m}, seed {seed}");
+            // warm, after a solve of the first QP
+            let (mut whole, mut prepared) = (ipm(&d), ipm(&d));
+            let (mut a, mut b) = (QpSolution::new(&d), QpSolution::new(&d));
+            assert_same_solve(
+                &what,
+                (whole.solve(&qp, &mut a), &a),
+                (prepared.solve(&qp, &mut b), &b),
+            );
+            let sa = whole.solve(&moved, &mut a);
+            let sb = prepared.solve_prepared(&moved, &mut b, None);
+            assert_same_solve(&format!("{what}, warm"), (sa, &a), (sb, &b));
+            // cold, after a preparation
+            let (mut whole, mut prepared) = (ipm(&d), ipm(&d));
+            prepared.prepare_matrices(&qp, None);
+            let sa = whole.solve(&moved, &mut a);
+            let sb = prepared.solve_prepared(&moved, &mut b, None);
+            assert_same_solve(&format!("{what}, cold"), (sa, &a), (sb, &b));
+        }
+    }
+    let qps = real_qps(10, 2);
+    let d = qps[0].dims;
+    let (mut whole, mut prepared) = (ipm(&d), ipm(&d));
+    let (mut a, mut b) = (QpSolution::new(&d), QpSolution::new(&d));
+    for (j, qp) in qps.iter().enumerate() {
+        prepared.prepare_matrices(qp, None);
+        let mut moved = qp.clone();
+        for i in 0..d.chains() {
+            moved.dynamics[d.interval(i, 0)].rhs += VecX::repeat(0.01 * (i as f64 + 1.0));
+        }
+        let sa = whole.solve(&moved, &mut a);
+        let sb = prepared.solve_prepared(&moved, &mut b, None);
+        assert!(sa.is_usable(), "real QP {j}: {sa:?}");
+        assert_same_solve(&format!("real QP {j}"), (sa, &a), (sb, &b));
+    }
+}
+
+/// Without a preparation `solve_prepared` condenses the whole QP, and a preparation that
+/// failed (a singular `C` block) leaves nothing prepared: the solve reports the numerical
+/// error, not a solution of the matrices before.
+#[test]
+fn a_prepared_solve_without_a_good_preparation_condenses_the_whole_qp() {
+    let d = dims(4, 2, 1);
+    let (qp, _) = random_qp(&mut rng(31), d, &Shape::default());
+    let (mut a, mut b) = (QpSolution::new(&d), QpSolution::new(&d));
+    let sa = ipm(&d).solve(&qp, &mut a);
+    let sb = ipm(&d).solve_prepared(&qp, &mut b, None);
+    assert_same_solve("unprepared", (sa, &a), (sb, &b));
+    let mut singular = qp.clone();
+    singular.dynamics[5].c = MatXX::zeros();
+    let mut backend = ipm(&d);
+    backend.prepare_matrices(&qp, None);
+    backend.prepare_matrices(&singular, None);
+    assert_eq!(
+        backend.solve_prepared(&singular, &mut b, None),
+        QpStatus::NumericalError
+    );
+}

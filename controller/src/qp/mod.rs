@@ -502,6 +502,27 @@ pub trait QpBackend {
         self.solve(qp, sol)
     }
 
+    /// Do now the work of the next solve that depends on `qp`'s matrices alone (the condensed
+    /// IPM condenses), so that [`QpBackend::solve_prepared`] of a QP with the same matrices
+    /// does only the rest. The default does nothing.
+    fn prepare_matrices(&mut self, qp: &MpcQp, worker: Option<&Worker>) {
+        let _ = (qp, worker);
+    }
+
+    /// [`QpBackend::solve_on`] of a `qp` whose matrices are those of the QP last prepared
+    /// ([`QpBackend::prepare_matrices`]) or solved: only its vectors (the dynamics'
+    /// right-hand sides, the gradients, the bounds and the rows' right-hand sides) may differ.
+    /// The same result as `solve_on`, sooner; the caller vouches for the matrices (the SQP,
+    /// which alone writes its QP). The default is `solve_on`.
+    fn solve_prepared(
+        &mut self,
+        qp: &MpcQp,
+        sol: &mut QpSolution,
+        worker: Option<&Worker>,
+    ) -> QpStatus {
+        self.solve_on(qp, sol, worker)
+    }
+
     /// Stop the following solves at `deadline` (`None`: no limit): a solve still running then
     /// returns [`QpStatus::MaxTime`] (the condensed IPM [`QpStatus::AlmostSolved`] when its
     /// iterate already meets its reduced tolerances). The real-time loop's tick budget.

@@ -50,10 +50,35 @@ pub fn condense_in_place(
         particle_chain(ws, qp, i, worker)?;
     }
     controls_and_risk(ws, qp);
+    controls_and_risk_vectors(ws, qp);
     // full storage: `H w` by columns, and the normal matrix copies it whole anyway
     kernels::symmetrize(&mut ws.h, l.ld, l.nz);
     sides(ws, qp);
     Ok(())
+}
+
+/// Condense `qp` again after only its vectors changed (the dynamics' right-hand sides, the
+/// gradients, the bounds and the rows' right-hand sides) since `ws` condensed a QP with the
+/// same matrices: the affine parts `c_k`, `ws.f`, `ws.f0` and the sides from the chains'
+/// matrices kept in `ws`, the same bits as [`condense_in_place`] at ≈ 1/20 of its flops
+/// (no `C⁻¹`, no `S_kᵀ` recursion, no Gram update). With other matrices the result is
+/// wrong: the caller keeps track ([`super::CondensedIpm`]).
+pub fn recondense_vectors(ws: &mut IpmWorkspace, qp: &MpcQp) {
+    let l = ws.layout;
+    ws.f.fill(0.0);
+    ws.f0 = 0.0;
+    ws.c_nom[0] = VecX::zeros();
+    for k in 0..l.n {
+        nominal_vectors(ws, qp, k);
+    }
+    for i in 1..=l.m {
+        ws.c_part[0] = VecX::zeros();
+        for k in 0..l.n {
+            particle_vectors(ws, qp, i, k);
+        }
+    }
+    controls_and_risk_vectors(ws, qp);
+    sides(ws, qp);
 }
 
 fn inverse(c: &MatXX) -> Result<MatXX, SingularDynamics> {
@@ -147,29 +172,15 @@ fn nominal_chain(
         ws.p_nom[k] = p;
         ws.bu_nom[k] = bu;
         ws.du_nom[k] = du;
-        ws.c_nom[k + 1] = mul(&p, &ws.c_nom[k]) + mul(&c_inv, &b.rhs);
         if k > 0 {
             propagate(ws.isa, &mut ws.s_nom, ld, k, &p);
             add_rows(&mut ws.s_nom[k * blk..], ld, NU * (k - 1), &bu, false);
         }
         add_rows(&mut ws.s_nom[k * blk..], ld, NU * k, &du, true);
 
-        // node k + 1: cost and the node rows through S̄
+        // node k + 1's rows through S̄
         let kk = k + 1;
         let s_blk = &ws.s_nom[k * blk..(k + 1) * blk];
-        let node = d.node(0, kk);
-        node_cost(
-            ws.isa,
-            &mut ws.f,
-            &mut ws.f0,
-            &mut ws.chain_w,
-            s_blk,
-            ld,
-            kk,
-            &qp.hx[node],
-            &qp.gx[node],
-            &ws.c_nom[kk],
-        );
         for j in 0..l.nr {
             let row = &qp.node_rows[d.node_row(kk, j)];
             let col = &mut ws.at[l.col_node(kk, j) * ld..][..ld];
@@ -187,32 +198,8 @@ fn nominal_chain(
             for a in 0..NU {
                 col[NU * k + a] += row.cu[a];
             }
-            let offset = row.cx.dot(&ws.c_nom[kk]);
-            let r = d.node_row(kk, j);
-            ws.node_soft[r] = if row.soft_weight > 0.0 { -1.0 } else { 0.0 };
-            ws.f[l.slack(r)] = row.soft_weight;
-            set_side(
-                &mut ws.h_side,
-                &mut ws.on,
-                l.slack_lo + r,
-                -row.slack_lo,
-                true,
-            );
-            set_side(
-                &mut ws.h_side,
-                &mut ws.on,
-                l.node_hi + r,
-                row.hi - offset,
-                row.hi.is_finite(),
-            );
-            set_side(
-                &mut ws.h_side,
-                &mut ws.on,
-                l.node_lo + r,
-                offset - row.lo,
-                row.lo.is_finite(),
-            );
         }
+        nominal_vectors(ws, qp, k);
     }
     if l.m == 0 {
         let mut h = std::mem::replace(&mut ws.h, AVec::new(0));
@@ -232,6 +219,57 @@ fn nominal_chain(
         );
     }
     Ok(())
+}
+
+/// The vectors of the nominal chain's interval `k`, from its condensed matrices: the affine
+/// part `c̄_{k+1}`, node `k + 1`'s cost and its rows' right-hand sides.
+fn nominal_vectors(ws: &mut IpmWorkspace, qp: &MpcQp, k: usize) {
+    let l = ws.layout;
+    let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
+    let b = &qp.dynamics[d.interval(0, k)];
+    ws.c_nom[k + 1] = mul(&ws.p_nom[k], &ws.c_nom[k]) + mul(&ws.c_inv[d.interval(0, k)], &b.rhs);
+    let kk = k + 1;
+    let node = d.node(0, kk);
+    node_cost(
+        ws.isa,
+        &mut ws.f,
+        &mut ws.f0,
+        &mut ws.chain_w,
+        &ws.s_nom[k * blk..(k + 1) * blk],
+        ld,
+        kk,
+        &qp.hx[node],
+        &qp.gx[node],
+        &ws.c_nom[kk],
+    );
+    for j in 0..l.nr {
+        let row = &qp.node_rows[d.node_row(kk, j)];
+        let offset = row.cx.dot(&ws.c_nom[kk]);
+        let r = d.node_row(kk, j);
+        ws.node_soft[r] = if row.soft_weight > 0.0 { -1.0 } else { 0.0 };
+        ws.f[l.slack(r)] = row.soft_weight;
+        set_side(
+            &mut ws.h_side,
+            &mut ws.on,
+            l.slack_lo + r,
+            -row.slack_lo,
+            true,
+        );
+        set_side(
+            &mut ws.h_side,
+            &mut ws.on,
+            l.node_hi + r,
+            row.hi - offset,
+            row.hi.is_finite(),
+        );
+        set_side(
+            &mut ws.h_side,
+            &mut ws.on,
+            l.node_lo + r,
+            offset - row.lo,
+            row.lo.is_finite(),
+        );
+    }
 }
 
 /// Add the nominal chain's state Hessian `Σ_k S_kᵀ W_k S_k` (`W_k = diag(hx_k)`) to the lower
@@ -302,6 +340,7 @@ fn particle_chain(
     let cv = qp.cvar.as_ref().expect("particles have CVaR data");
     let e = cv.e_index;
     let isa = ws.isa;
+    let chain = (i - 1) * blk * l.n..i * blk * l.n;
     ws.c_part[0] = VecX::zeros();
     for k in 0..l.n {
         let b = &qp.dynamics[d.interval(i, k)];
@@ -310,7 +349,6 @@ fn particle_chain(
         // in 512-bit registers where the CPU has them, else nalgebra's `*` bit for bit
         let mul = |a: &MatXX, b: &MatXX| block8::mul(isa, a, b);
         let mul_u = |a: &MatXX, b: &MatXU| block8::mul(isa, a, b);
-        let mul_v = |a: &MatXX, b: &VecX| block8::mul(isa, a, b);
         let p = -mul(&c_inv, &b.a);
         let q = -mul(&c_inv, &b.bn);
         let r = -mul(&c_inv, &b.dn);
@@ -318,16 +356,15 @@ fn particle_chain(
         let q_full: MatXX = q + mul(&r, &ws.p_nom[k]);
         let bu: MatXU = -mul_u(&c_inv, &b.b) + mul_u(&r, &ws.bu_nom[k]);
         let du: MatXU = -mul_u(&c_inv, &b.d) + mul_u(&r, &ws.du_nom[k]);
-        ws.c_part[k + 1] = mul_v(&p, &ws.c_part[k])
-            + mul_v(&q, &ws.c_nom[k])
-            + mul_v(&r, &ws.c_nom[k + 1])
-            + mul_v(&c_inv, &b.rhs);
+        let pk = d.interval(i, k) - l.n;
+        (ws.p_part[pk], ws.q_part[pk], ws.r_part[pk]) = (p, q, r);
+        let s = &mut ws.s_part[chain.clone()];
         if k > 0 {
-            propagate(ws.isa, &mut ws.s_part, ld, k, &p);
+            propagate(isa, s, ld, k, &p);
             if q_full.iter().any(|v| *v != 0.0) {
                 gemm_nt(
-                    ws.isa,
-                    &mut ws.s_part[k * blk..(k + 1) * blk],
+                    isa,
+                    &mut s[k * blk..(k + 1) * blk],
                     ld,
                     NU * k,
                     NX,
@@ -340,51 +377,21 @@ fn particle_chain(
                     true,
                 );
             }
-            add_rows(&mut ws.s_part[k * blk..], ld, NU * (k - 1), &bu, false);
+            add_rows(&mut s[k * blk..], ld, NU * (k - 1), &bu, false);
         }
-        add_rows(&mut ws.s_part[k * blk..], ld, NU * k, &du, true);
-
-        let kk = k + 1;
-        let s_blk = &ws.s_part[k * blk..(k + 1) * blk];
-        let node = d.node(i, kk);
-        node_cost(
-            ws.isa,
-            &mut ws.f,
-            &mut ws.f0,
-            &mut ws.chain_w,
-            s_blk,
-            ld,
-            kk,
-            &qp.hx[node],
-            &qp.gx[node],
-            &ws.c_part[kk],
-        );
-        // CVaR rows (i, kk): gradient = column e of S_kkᵀ, offset c_kk[e]
-        ws.at[l.col_cvar(i, kk) * ld..][..ld].copy_from_slice(&s_blk[e * ld..(e + 1) * ld]);
-        let off = ws.c_part[kk][e];
-        let c = d.cvar(i, kk);
-        set_side(
-            &mut ws.h_side,
-            &mut ws.on,
-            l.cv_plus + c,
-            cv.b_plus[c] - off,
-            true,
-        );
-        set_side(
-            &mut ws.h_side,
-            &mut ws.on,
-            l.cv_minus + c,
-            cv.b_minus[c] + off,
-            true,
-        );
+        add_rows(&mut s[k * blk..], ld, NU * k, &du, true);
+        // CVaR rows (i, k + 1): gradient = column e of S_{k+1}ᵀ
+        ws.at[l.col_cvar(i, k + 1) * ld..][..ld]
+            .copy_from_slice(&s[k * blk + e * ld..k * blk + (e + 1) * ld]);
+        particle_vectors(ws, qp, i, k);
     }
     gram_lower(
         worker,
-        ws.isa,
+        isa,
         &mut ws.h,
         ld,
         l.nu,
-        &ws.s_part,
+        &ws.s_part[chain],
         ld,
         &ws.chain_w,
         l.chain_shape(),
@@ -392,6 +399,54 @@ fn particle_chain(
     Ok(())
 }
 
+/// The vectors of particle `i`'s interval `k`, from its condensed matrices: the affine part
+/// `c_{k+1}` (after the nominal's), node `k + 1`'s cost and its CVaR rows' right-hand sides.
+fn particle_vectors(ws: &mut IpmWorkspace, qp: &MpcQp, i: usize, k: usize) {
+    let l = ws.layout;
+    let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
+    let cv = qp.cvar.as_ref().expect("particles have CVaR data");
+    let isa = ws.isa;
+    let mul_v = |a: &MatXX, b: &VecX| block8::mul(isa, a, b);
+    let b = &qp.dynamics[d.interval(i, k)];
+    let pk = d.interval(i, k) - l.n;
+    ws.c_part[k + 1] = mul_v(&ws.p_part[pk], &ws.c_part[k])
+        + mul_v(&ws.q_part[pk], &ws.c_nom[k])
+        + mul_v(&ws.r_part[pk], &ws.c_nom[k + 1])
+        + mul_v(&ws.c_inv[d.interval(i, k)], &b.rhs);
+    let kk = k + 1;
+    let node = d.node(i, kk);
+    let at = (i - 1) * blk * l.n + k * blk;
+    node_cost(
+        isa,
+        &mut ws.f,
+        &mut ws.f0,
+        &mut ws.chain_w,
+        &ws.s_part[at..at + blk],
+        ld,
+        kk,
+        &qp.hx[node],
+        &qp.gx[node],
+        &ws.c_part[kk],
+    );
+    let off = ws.c_part[kk][cv.e_index];
+    let c = d.cvar(i, kk);
+    set_side(
+        &mut ws.h_side,
+        &mut ws.on,
+        l.cv_plus + c,
+        cv.b_plus[c] - off,
+        true,
+    );
+    set_side(
+        &mut ws.h_side,
+        &mut ws.on,
+        l.cv_minus + c,
+        cv.b_minus[c] + off,
+        true,
+    );
+}
+
+/// The controls' and risk variables' Hessian terms.
 fn controls_and_risk(ws: &mut IpmWorkspace, qp: &MpcQp) {
     let l = ws.layout;
     let ld = l.ld;
@@ -402,7 +457,21 @@ fn controls_and_risk(ws: &mut IpmWorkspace, qp: &MpcQp) {
             if k < l.n {
                 ws.h[c * ld + c + NU] += qp.hu_next[k][j];
             }
-            ws.f[c] += qp.gu[k][j];
+        }
+    }
+    if qp.cvar.is_some() {
+        let xi = l.xi();
+        ws.h[xi * ld + xi] = qp.h_xi;
+    }
+}
+
+/// The controls' and risk variables' gradients, and the scalars of the rows and of the
+/// diagonal Hessian blocks.
+fn controls_and_risk_vectors(ws: &mut IpmWorkspace, qp: &MpcQp) {
+    let l = ws.layout;
+    for k in 1..=l.n {
+        for j in 0..NU {
+            ws.f[NU * (k - 1) + j] += qp.gu[k][j];
         }
     }
     ws.h_slack = qp.h_node_slack;
@@ -415,9 +484,7 @@ fn controls_and_risk(ws: &mut IpmWorkspace, qp: &MpcQp) {
         ws.sum_sigma = if cv.slack_weight > 0.0 { -1.0 } else { 0.0 };
         ws.h_y = qp.h_y;
         ws.h_sigma = cv.h_sigma;
-        let xi = l.xi();
-        ws.h[xi * ld + xi] = qp.h_xi;
-        ws.f[xi] = qp.g_xi;
+        ws.f[l.xi()] = qp.g_xi;
         for i in 1..=l.m {
             ws.f[l.y(i)] = qp.g_y[i - 1];
         }
@@ -577,9 +644,9 @@ mod tests {
                 }
             }
             let (chain, buf, cs) = if m == 0 {
-                (0, &ws.s_nom, &ws.c_nom)
+                (0, &ws.s_nom[..], &ws.c_nom)
             } else {
-                (m, &ws.s_part, &ws.c_part)
+                (m, &ws.s_part[(m - 1) * l.ld * NX * n..], &ws.c_part)
             };
             for k in 1..=n {
                 let blk = &buf[(k - 1) * l.ld * NX..];

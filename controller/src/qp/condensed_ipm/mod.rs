@@ -14,6 +14,12 @@
 //!    that meets the condensed tolerances is recovered at once and is `Solved` only if it is
 //!    stationary in the full space as well (`tol_full_space`; `ipm`, "Termination").
 //!
+//! Step 1 depends mostly on the QP's matrices. [`QpBackend::prepare_matrices`] does it ahead
+//! of the solve, and [`QpBackend::solve_prepared`] of a QP whose vectors alone changed since
+//! (the prepared tick's QP, a second-order correction's) then condenses only those: the
+//! affine parts `c^i_k`, the gradient and the sides, from the chains' `C⁻¹`, `P`, `Q`, `R`
+//! and `S^i` kept in the workspace, ≈ 0.5 Mflop at M = 10 against 13, with the same bits.
+//!
 //! # Cost (N = 32)
 //! Condensing is `≈ 1.0 + 1.2·M` Mflop (the `S` recursion and each chain's state Hessian as a
 //! staircase Gram update); an iteration is `≈ 0.4 + 0.14·M` Mflop (the CVaR rows' Gram update
@@ -184,6 +190,9 @@ pub struct CondensedIpm {
     times: SolveTimes,
     /// [`QpBackend::set_deadline`]'s: checked before condensing and before every iteration.
     deadline: Option<Instant>,
+    /// Whether `ws` holds the condensing of the matrices of the QP last prepared or solved
+    /// ([`QpBackend::solve_prepared`] then condenses only the vectors).
+    condensed: bool,
 }
 
 impl CondensedIpm {
@@ -261,6 +270,7 @@ impl QpBackend for CondensedIpm {
             settings: settings.clone(),
             times: SolveTimes::default(),
             deadline: None,
+            condensed: false,
         })
     }
 
@@ -278,6 +288,45 @@ impl QpBackend for CondensedIpm {
     /// [`QpBackend::solve`]; with `worker`, the Gram updates of condensing and of every
     /// normal matrix split their output columns with it (the same bits as one thread).
     fn solve_on(&mut self, qp: &MpcQp, sol: &mut QpSolution, worker: Option<&Worker>) -> QpStatus {
+        self.solve_with(qp, sol, worker, false)
+    }
+
+    fn prepare_matrices(&mut self, qp: &MpcQp, worker: Option<&Worker>) {
+        self.condensed = qp.dims == self.ws.layout.dims
+            && qp.is_finite()
+            && condense::condense_in_place(&mut self.ws, qp, worker).is_ok();
+    }
+
+    fn solve_prepared(
+        &mut self,
+        qp: &MpcQp,
+        sol: &mut QpSolution,
+        worker: Option<&Worker>,
+    ) -> QpStatus {
+        let condensed = self.condensed;
+        self.solve_with(qp, sol, worker, condensed)
+    }
+
+    fn set_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
+    }
+
+    fn name(&self) -> &'static str {
+        "condensed-ipm"
+    }
+}
+
+impl CondensedIpm {
+    /// A solve; with `condensed`, `ws` holds the condensing of `qp`'s matrices already.
+    fn solve_with(
+        &mut self,
+        qp: &MpcQp,
+        sol: &mut QpSolution,
+        worker: Option<&Worker>,
+        condensed: bool,
+    ) -> QpStatus {
+        // whatever happens below, `ws` no longer holds another QP's matrices
+        self.condensed &= condensed;
         if !self.accepts(qp, sol) {
             return QpStatus::InvalidData;
         }
@@ -291,11 +340,15 @@ impl QpBackend for CondensedIpm {
             sol.iterations = 0;
             return QpStatus::MaxTime;
         }
-        if condense::condense_in_place(&mut self.ws, qp, worker).is_err() {
+        if condensed {
+            condense::recondense_vectors(&mut self.ws, qp);
+        } else if condense::condense_in_place(&mut self.ws, qp, worker).is_err() {
+            self.condensed = false;
             sol.iterations = 0;
             sol.objective = f64::NAN;
             return QpStatus::NumericalError;
         }
+        self.condensed = true;
         let t1 = Instant::now();
         // a Solved iterate was recovered into `sol` by the full-space check; its time counts
         // as recovery
@@ -340,13 +393,5 @@ impl QpBackend for CondensedIpm {
             sol.objective = f64::NAN;
         }
         status
-    }
-
-    fn set_deadline(&mut self, deadline: Option<Instant>) {
-        self.deadline = deadline;
-    }
-
-    fn name(&self) -> &'static str {
-        "condensed-ipm"
     }
 }

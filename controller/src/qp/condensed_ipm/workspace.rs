@@ -240,8 +240,14 @@ pub struct IpmWorkspace {
     pub du_nom: Vec<MatXU>,
     /// Nominal `S̄_kᵀ`, `k = 1..=N`, in `ld × NX` blocks `[k − 1]` (`ld × NX·N`, staircase).
     pub s_nom: Matrix,
-    /// The same for the particle being condensed.
+    /// The same for every particle, chain `i` in `[(i − 1)·ld·NX·N..]`: kept after
+    /// condensing, with `p_part`, `q_part`, `r_part`, so that a QP whose vectors alone
+    /// changed is condensed again by its vectors ([`super::condense::recondense_vectors`]).
     pub s_part: Matrix,
+    /// The particles' `P = −C⁻¹A`, `Q = −C⁻¹Bn`, `R = −C⁻¹Dn`, `[dims.interval(i, k) − N]`.
+    pub p_part: Vec<MatXX>,
+    pub q_part: Vec<MatXX>,
+    pub r_part: Vec<MatXX>,
     /// Affine parts `c_k` of the nominal and of the current particle, `[k]`, `k = 0..=N`.
     pub c_nom: Vec<VecX>,
     pub c_part: Vec<VecX>,
@@ -350,7 +356,10 @@ impl IpmWorkspace {
             bu_nom: vec![MatXU::zeros(); n],
             du_nom: vec![MatXU::zeros(); n],
             s_nom: matrix(l.ld * NX * n),
-            s_part: matrix(l.ld * NX * n),
+            s_part: matrix(l.ld * NX * n * l.m),
+            p_part: vec![MatXX::zeros(); l.m * n],
+            q_part: vec![MatXX::zeros(); l.m * n],
+            r_part: vec![MatXX::zeros(); l.m * n],
             c_nom: vec![VecX::zeros(); n + 1],
             c_part: vec![VecX::zeros(); n + 1],
             chain_w: vec![0.0; NX * n],
