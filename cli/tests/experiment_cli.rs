@@ -201,7 +201,7 @@ fn bad_names_and_shards_are_clear_errors() {
     // `race` overrides: a bad compute delay or a count that is not a number is refused by the argument
     // parser (exit 2), a zero iteration count or a NaN tolerance before any run starts
     // (exit 1).
-    let race: [(&[&str], i32, &str); 5] = [
+    let race: [(&[&str], i32, &str); 6] = [
         (
             &["race", "--compute-delay-ms", "1.5"],
             2,
@@ -218,6 +218,11 @@ fn bad_names_and_shards_are_clear_errors() {
             &["race", "--prepare-iterations", "x"],
             2,
             "--prepare-iterations",
+        ),
+        (
+            &["race", "--prepared-qp-tolerance=-1"],
+            1,
+            "--prepared-qp-tolerance must be at least 0",
         ),
     ];
     for (args, code, needle) in race {

@@ -7,6 +7,23 @@
 //! ([`Rti::predict`]), so that the next tick starts from an iterate converged for nearly its
 //! own state. The plan in force does not change while it prepares.
 //!
+//! The preparation ends as the next SQP iteration would start: it linearizes at its iterate
+//! and has the QP backend condense that QP ([`Sqp::linearize`], [`Sqp::prepare_qp`]). A tick
+//! whose state lies within [`Rti::set_prepared_qp_tolerance`] of the prediction, and at most
+//! half a node from the prepared `s0`, then only finishes that iteration:
+//! - the state is carried along the path to the prepared node 0 (one Euler step of the
+//!   nominal model), which stays where it was prepared; [`Rti::predict`] counts the time the
+//!   car takes to get there;
+//! - node 0 of every chain moves to that state, and only the intervals that start there are
+//!   linearized again ([`Sqp::linearize_initial_intervals`]): node 0 is fixed in the QP, the
+//!   other nodes did not move. The particles are not re-simulated from the new node 0; their
+//!   first intervals' defects stay in the QP, which closes them;
+//! - the backend condenses only the QP's vectors ([`QpBackend::solve_prepared`]), then the
+//!   line search runs as in any SQP iteration.
+//!
+//! On the car where the plan predicted it, that is the same QP, and the same plan, as
+//! linearizing in the tick ([`Plan::prepared_qp`] says which a tick did).
+//!
 //! A tick never blocks the car: when the state is invalid or the QP fails, the previous plan
 //! stays in force (shifted to the new `s0` when the state is valid) and its status says so.
 //! Every buffer is allocated in [`Rti::new`]; a tick allocates nothing in this crate.
@@ -100,6 +117,9 @@ pub struct Plan {
     /// scaled difference of `(r, v, β, ω_r, ΔF_z, e, Δφ)` ([`crate::ocp::Scaling`]); `None`
     /// when the tick was not prepared.
     pub prediction_error: Option<f64>,
+    /// Whether this tick solved the QP its preparation had linearized, with only node 0's
+    /// intervals brought to the state ticked on (module docs).
+    pub prepared_qp: bool,
 }
 
 impl Plan {
@@ -122,6 +142,7 @@ impl Plan {
             feedback: false,
             over_budget: false,
             prediction_error: None,
+            prepared_qp: false,
         }
     }
 
@@ -157,9 +178,21 @@ pub struct Rti<B: QpBackend> {
     preparation_iterations: usize,
     /// Largest [`Plan::prediction_error`] at which a tick trusts its preparation.
     prediction_tolerance: f64,
+    /// Largest [`Plan::prediction_error`] at which a tick solves the QP its preparation
+    /// linearized ([`Rti::set_prepared_qp_tolerance`]).
+    prepared_qp_tolerance: f64,
     /// Whether the iterate was prepared at a predicted state since the last tick: the
     /// next tick may then start a little behind it.
     prepared: bool,
+    /// Whether a preparation ends by linearizing at its iterate, for the next tick's QP.
+    linearize_in_preparation: bool,
+    /// Whether the SQP's QP is linearized at the prepared iterate (and how many particles
+    /// that linearization lost): the next tick may solve it.
+    linearized: Option<u32>,
+    /// How long after the last tick's state the car reaches the plan's node 0 \[s\]: not
+    /// zero when that tick solved a prepared QP whose node 0 is a little ahead of the car
+    /// (or behind it).
+    lead: f64,
     /// What the last preparation did.
     preparation: Preparation,
     /// When the last tick started.
@@ -177,6 +210,8 @@ pub struct Preparation {
     pub ns: u64,
     /// Whether the last SQP iteration's QP failed (the iterate then stays as it was).
     pub qp_failed: bool,
+    /// Whether it ended by linearizing at its iterate ([`Rti::set_linearize_in_preparation`]).
+    pub linearized: bool,
 }
 
 impl<B: QpBackend> Rti<B> {
@@ -202,7 +237,11 @@ impl<B: QpBackend> Rti<B> {
             tick_budget: None,
             preparation_iterations: 0,
             prediction_tolerance: f64::INFINITY,
+            prepared_qp_tolerance: f64::INFINITY,
             prepared: false,
+            linearize_in_preparation: true,
+            linearized: None,
+            lead: 0.0,
             preparation: Preparation::default(),
             tick_start: None,
         })
@@ -262,24 +301,42 @@ impl<B: QpBackend> Rti<B> {
         self.prediction_tolerance = tolerance;
     }
 
+    /// The largest [`Plan::prediction_error`] at which a tick solves the QP its preparation
+    /// linearized (default ∞; it must also trust the preparation,
+    /// [`Rti::set_prediction_tolerance`]). Further off, the tick linearizes at the state it
+    /// ticks on: the prepared linearization holds the particles where the prediction put
+    /// them, and the QP moves them only linearly.
+    pub fn set_prepared_qp_tolerance(&mut self, tolerance: f64) {
+        self.prepared_qp_tolerance = tolerance;
+    }
+
+    /// Whether a preparation ends by linearizing at its iterate (default: yes), so that the
+    /// next tick, when the state it ticks on is near the predicted one, solves that QP with
+    /// only node 0's intervals updated (module docs) instead of linearizing itself.
+    pub fn set_linearize_in_preparation(&mut self, on: bool) {
+        self.linearize_in_preparation = on;
+    }
+
     /// What the last preparation did.
     pub fn preparation(&self) -> &Preparation {
         &self.preparation
     }
 
-    /// The state the plan in force predicts `dt` after its node 0 (path state, 8th entry the
-    /// unwrapped `s`): its nominal states interpolated in their time, or `None` without a
-    /// plan or when `dt` lies beyond its horizon.
+    /// The state the plan in force predicts `dt` after the state the last tick ticked on
+    /// (path state, 8th entry the unwrapped `s`): its nominal states interpolated in their
+    /// time, or `None` without a plan or when `dt` lies beyond its horizon.
     pub fn predict(&self, dt: Duration) -> Option<[f64; NX]> {
         if !self.initialized {
             return None;
         }
-        let t = dt.as_secs_f64();
+        // plan time runs from node 0, which the car may not have reached yet
+        let t = dt.as_secs_f64() - self.lead;
         let x = &self.plan.x;
         for k in 0..x.len() - 1 {
             let (t0, t1) = (x[k][ix::T], x[k + 1][ix::T]);
             if t1 >= t && t1 > t0 {
-                let w = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+                // before node 0 (the car not there yet) extrapolated from the first interval
+                let w = ((t - t0) / (t1 - t0)).min(1.0);
                 let mut p: [f64; NX] =
                     std::array::from_fn(|r| x[k][r] * (1.0 - w) + x[k + 1][r] * w);
                 p[ix::T] = self.plan.s0 + (k as f64 + w) * self.plan.ds;
@@ -297,6 +354,7 @@ impl<B: QpBackend> Rti<B> {
     pub fn prepare_at(&mut self, predicted: &[f64; NX]) -> &Preparation {
         let start = Instant::now();
         self.preparation = Preparation::default();
+        self.linearized = None;
         // after two failed QPs the next tick restarts from the reference anyway
         if self.preparation_iterations == 0
             || !self.initialized
@@ -345,6 +403,19 @@ impl<B: QpBackend> Rti<B> {
             }
         }
         self.sqp.set_qp_deadline(None);
+        // the linearization the next tick's SQP iteration would start with, done now; after
+        // a failed QP the next tick restarts its particles and linearizes itself
+        if self.linearize_in_preparation
+            && self.failures == 0
+            && deadline.is_none_or(|d| Instant::now() < d)
+        {
+            let lost = self
+                .sqp
+                .linearize(&mut self.ocp, &mut self.it, &self.reference);
+            self.sqp.prepare_qp();
+            self.linearized = Some(lost);
+            self.preparation.linearized = true;
+        }
         self.preparation.ns = start.elapsed().as_nanos() as u64;
         &self.preparation
     }
@@ -364,6 +435,7 @@ impl<B: QpBackend> Rti<B> {
         self.initialized = false;
         self.failures = 0;
         self.prepared = false;
+        self.linearized = None;
         self.plan.status = PlanStatus::Empty;
         self.sqp.reset_penalty();
     }
@@ -416,28 +488,52 @@ impl<B: QpBackend> Rti<B> {
                 .fold(0.0, f64::max)
         });
         self.prepared = false;
-        let in_reach = (s0 - self.it.s0) >= behind && (s0 - self.it.s0) < horizon_m;
-        if self.initialized && in_reach && self.failures < 2 {
-            self.shift_to(s0);
-        } else {
-            self.warm_start_from_reference(s0, &x_init);
-        }
-        self.set_initial_node(&x_init, u_init);
-
+        let trusted = self
+            .plan
+            .prediction_error
+            .is_some_and(|e| e <= self.prediction_tolerance);
+        let close = self
+            .plan
+            .prediction_error
+            .is_some_and(|e| e <= self.prepared_qp_tolerance);
+        let linearized = self.linearized.take();
+        // the prepared QP's node 0 sits at the predicted `s`, at most half a node from the car
+        let carried = match linearized {
+            Some(_) if trusted && close && self.initialized && self.failures == 0 => {
+                self.carried_to(&x_init, s0, self.it.s0, 0.5 * ds)
+            }
+            _ => None,
+        };
         let deadline = self.tick_budget.map(|b| start + b);
         self.sqp.set_qp_deadline(deadline);
-        let mut report = self.sqp.step(&mut self.ocp, &mut self.it, &self.reference);
+        self.lead = carried.map_or(0.0, |(_, lead)| lead);
+        let mut report = if let (Some((x0, _)), Some(lost)) = (carried, linearized) {
+            let t = Instant::now();
+            let u0 = self.it.u[0];
+            self.set_initial_node(&x0, u0);
+            self.sqp
+                .linearize_initial_intervals(&self.ocp, &self.it, &self.reference);
+            let ns = t.elapsed().as_nanos() as u64;
+            self.sqp
+                .step_linearized(&mut self.ocp, &mut self.it, &self.reference, lost, ns)
+        } else {
+            let in_reach = (s0 - self.it.s0) >= behind && (s0 - self.it.s0) < horizon_m;
+            if self.initialized && in_reach && self.failures < 2 {
+                self.shift_to(s0);
+            } else {
+                self.warm_start_from_reference(s0, &x_init);
+            }
+            self.set_initial_node(&x_init, u_init);
+            self.sqp.step(&mut self.ocp, &mut self.it, &self.reference)
+        };
+        self.plan.prepared_qp = carried.is_some();
         // set where an iteration is not started; a QP stopped at the deadline is caught below
         let mut over_budget = false;
         let mut iterations = 1;
         // the first iteration's share includes the shift: an overestimate, on the safe side
         let mut longest = start.elapsed();
         // a preparation for another state than this one was wasted: do its work here
-        let missed = !self
-            .plan
-            .prediction_error
-            .is_some_and(|e| e <= self.prediction_tolerance);
-        let per_tick = if self.preparation_iterations > 0 && missed {
+        let per_tick = if self.preparation_iterations > 0 && !trusted {
             self.iterations_per_tick + self.preparation_iterations
         } else {
             self.iterations_per_tick
@@ -465,7 +561,7 @@ impl<B: QpBackend> Rti<B> {
         // a QP stopped at the deadline, or an iteration that ran past it
         over_budget |= deadline.is_some_and(|d| Instant::now() >= d);
         self.initialized = true;
-        self.plan.s0 = s0;
+        self.plan.s0 = self.it.s0;
         self.plan.u.copy_from_slice(&self.it.u);
         for k in 0..=n {
             self.plan.x[k] = self.it.x[self.ocp.dims().node(0, k)];
@@ -497,6 +593,26 @@ impl<B: QpBackend> Rti<B> {
         if self.failures == 1 {
             self.restart_particles_from_nominal();
         }
+    }
+
+    /// `x`, the state at path position `s` (time zero), carried to the nearby `s_to` (at most
+    /// `reach` away) by one explicit Euler step of the nominal model along the path, under
+    /// the control in force at node 0: where the car will be, or was, at `s_to` (time zero
+    /// there), and the time the car takes to get there \[s\] (negative: it is past `s_to`).
+    /// `None` beyond `reach` or when the step is not finite.
+    fn carried_to(&self, x: &[f64; NX], s: f64, s_to: f64, reach: f64) -> Option<([f64; NX], f64)> {
+        let h = s_to - s;
+        // NaN positions fail this too
+        if h.is_nan() || h.abs() > reach {
+            return None;
+        }
+        let xp = self
+            .ocp
+            .nominal_path_derivative(x, &self.it.u[0], &self.reference, s);
+        let mut out: [f64; NX] = std::array::from_fn(|r| x[r] + h * xp[r]);
+        let lead = out[ix::T];
+        out[ix::T] = 0.0;
+        (out.iter().all(|v| v.is_finite()) && state_is_plausible(&out)).then_some((out, lead))
     }
 
     /// Node 0 of every chain set to `x0` (time zero) and the control being applied, `u0`.

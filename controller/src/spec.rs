@@ -121,6 +121,13 @@ pub struct ControllerSpec {
     /// The largest prediction error at which a tick trusts its preparation
     /// ([`Rti::set_prediction_tolerance`]); `f64::INFINITY`: always.
     pub prediction_tolerance: f64,
+    /// The largest prediction error at which a tick solves the QP its preparation linearized
+    /// ([`Rti::set_prepared_qp_tolerance`]); `f64::INFINITY`: whenever it trusts the
+    /// preparation.
+    pub prepared_qp_tolerance: f64,
+    /// Whether a preparation ends by linearizing for the next tick, which then only solves
+    /// and searches ([`Rti::set_linearize_in_preparation`]); with no preparation, moot.
+    pub linearize_in_preparation: bool,
     /// Whether the plans ask the actuator to track them with their feedback law
     /// (`shared_types::plan_flags::FEEDBACK`).
     pub plan_feedback: bool,
@@ -157,6 +164,13 @@ pub const RISK_AVERSE_PREPARATION_ITERATIONS: usize = 2;
 /// on a dry lap with only the one iteration there, the car slowed and drifted off the
 /// track (docs/mpc.md, "Preparation and feedback").
 pub const RISK_AVERSE_PREDICTION_TOLERANCE: f64 = 0.2;
+
+/// The largest prediction error at which a risk-averse tick solves the QP its preparation
+/// linearized, rather than linearizing at the state it ticks on. Solving it whenever the
+/// preparation was trusted (up to 0.2), two of 240 closed-loop runs (and two more in a
+/// variant) stalled in a slow corner of low-μ laps, where predictions missed by 0.1–0.2 tick
+/// after tick, and drifted off the track (docs/mpc.md, "Preparation and feedback").
+pub const RISK_AVERSE_PREPARED_QP_TOLERANCE: f64 = 0.1;
 
 /// Relative tolerance (residuals and complementarity gap) to which the condensed IPM solves
 /// the nominal MPCs' QPs; the risk-averse MPC's keep [`CondensedIpmSettings`]' `1e-8`. A
@@ -218,6 +232,7 @@ impl ControllerSpec {
                 spec.lqr.wheel_speed_gain_min = RISK_AVERSE_WHEEL_SPEED_GAIN_MIN;
                 spec.preparation_iterations = RISK_AVERSE_PREPARATION_ITERATIONS;
                 spec.prediction_tolerance = RISK_AVERSE_PREDICTION_TOLERANCE;
+                spec.prepared_qp_tolerance = RISK_AVERSE_PREPARED_QP_TOLERANCE;
                 // A trial re-simulates every particle: take fewer of them.
                 spec.sqp.interpolate_backtracking = true;
                 spec.plan_feedback = true;
@@ -239,6 +254,8 @@ impl ControllerSpec {
             iterations_per_tick: 1,
             preparation_iterations: 0,
             prediction_tolerance: f64::INFINITY,
+            prepared_qp_tolerance: f64::INFINITY,
+            linearize_in_preparation: true,
             plan_feedback: false,
             tick_budget: None,
         }
@@ -329,6 +346,8 @@ fn build_with<B: QpBackend + 'static>(
     rti.set_iterations_per_tick(spec.iterations_per_tick);
     rti.set_preparation_iterations(spec.preparation_iterations);
     rti.set_prediction_tolerance(spec.prediction_tolerance);
+    rti.set_linearize_in_preparation(spec.linearize_in_preparation);
+    rti.set_prepared_qp_tolerance(spec.prepared_qp_tolerance);
     rti.set_plan_feedback(spec.plan_feedback);
     rti.set_tick_budget(spec.tick_budget);
     if thetas.len() == 1 {

@@ -114,25 +114,29 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
             n
         };
         let helper_before = on_helper(&ra);
-        let ((fresh, prepared), allocations) = alloc_counter::count(|| {
-            let (mut fresh, mut prepared) = (0, 0);
+        let ((fresh, prepared, on_prepared_qp), allocations) = alloc_counter::count(|| {
+            let (mut fresh, mut prepared, mut on_prepared_qp) = (0, 0, 0);
             for _ in 0..ticks {
-                fresh += usize::from(ra.tick(&state_at(s)).status.is_fresh());
+                let plan = ra.tick(&state_at(s));
+                fresh += usize::from(plan.status.is_fresh());
+                on_prepared_qp += usize::from(plan.prepared_qp);
                 prepared += usize::from(ra.prepare(dt).sqp_iterations > 0);
                 s += 1.5;
             }
-            (fresh, prepared)
+            (fresh, prepared, on_prepared_qp)
         });
         let helper = on_helper(&ra) - helper_before;
         assert_eq!(
             helper, 0,
             "M = {m}: the helper thread allocated {helper} times"
         );
+        // and among them ticks on the QP their preparation linearized
         assert!(
-            2 * fresh >= ticks && 2 * prepared >= ticks,
+            2 * fresh >= ticks && 2 * prepared >= ticks && on_prepared_qp > 0,
             "M = {m}, {threads} thread(s): only {fresh} of {ticks} ticks planned, \
-             {prepared} prepared"
+             {prepared} prepared, {on_prepared_qp} on the prepared QP"
         );
+        println!("M = {m}: {on_prepared_qp} of {ticks} ticks on the prepared QP");
         assert_eq!(
             allocations, 0,
             "M = {m}, {threads} thread(s): {allocations} allocations in {ticks} ticks"

@@ -1,16 +1,18 @@
 //! The real-time iteration's preparation phase (`Rti::predict`, `Rti::prepare_at`): the
-//! prediction follows the plan in time, preparing leaves the plan in force alone, and a tick
-//! after a preparation starts closer to its solution than one without.
+//! prediction follows the plan in time, preparing leaves the plan in force alone, a tick
+//! after a preparation starts closer to its solution than one without, and a tick near the
+//! prediction solves the QP the preparation linearized and plans what linearizing would.
 
 use std::time::Duration;
 
 use controller::planner::Planner;
 use controller::qp::condensed_ipm::{CondensedIpm, CondensedIpmSettings};
-use controller::rti::{Preparation, Rti};
+use controller::risk::RiskAverse;
+use controller::rti::{Plan, Preparation, Rti};
 use controller::settings::MpcSettings;
 use controller::sqp::SqpSettings;
-use model::NX;
 use model::vehicle::ix;
+use model::{NX, TireSets};
 
 mod mpc_support;
 
@@ -18,6 +20,9 @@ use mpc_support::state_on_line;
 
 /// The nominal MPC's tick period.
 const DT: Duration = Duration::from_millis(10);
+
+/// The risk-averse MPC's tick period.
+const RA_DT: Duration = Duration::from_millis(50);
 
 /// The nominal MPC on the condensed IPM, with `prepare` SQP iterations between ticks and
 /// `per_tick` in each tick.
@@ -33,6 +38,28 @@ fn nominal(prepare: usize, per_tick: usize) -> Rti<CondensedIpm> {
     rti.set_preparation_iterations(prepare);
     rti.set_iterations_per_tick(per_tick);
     rti
+}
+
+/// The risk-averse MPC over three samples with two preparation iterations, linearizing at
+/// the end of the preparation or in the tick.
+fn risk_averse(linearize_in_preparation: bool) -> RiskAverse<CondensedIpm> {
+    let tires = TireSets::builtin();
+    let thetas = std::iter::once(tires.nominal)
+        .chain(tires.mpc_samples(3, 1).unwrap())
+        .collect();
+    let mut ra = mpc_support::risk_averse(&MpcSettings::default(), thetas);
+    ra.rti_mut().set_preparation_iterations(2);
+    ra.rti_mut()
+        .set_linearize_in_preparation(linearize_in_preparation);
+    ra
+}
+
+fn controls(plan: &Plan) -> Vec<f64> {
+    plan.u.iter().flatten().copied().collect()
+}
+
+fn states(plan: &Plan) -> Vec<f64> {
+    plan.x.iter().flatten().copied().collect()
 }
 
 fn max_diff(a: &[f64], b: &[f64]) -> f64 {
@@ -91,7 +118,7 @@ fn preparing_moves_the_iterate_and_leaves_the_plan_in_force() {
     assert_eq!(rti.plan(), &plan, "preparing changed the plan in force");
     assert!(prep.ns > 0);
     assert!(
-        (1..=2).contains(&prep.sqp_iterations) && !prep.qp_failed,
+        (1..=2).contains(&prep.sqp_iterations) && !prep.qp_failed && prep.linearized,
         "{prep:?}"
     );
     // the iterate now starts at the predicted state, the car one period on
@@ -159,11 +186,12 @@ fn a_prepared_tick_starts_closer_to_its_solution() {
     );
 }
 
-/// The car a little behind where the plan predicted it: the tick still starts from the
-/// prepared iterate (shifted back), not from the reference.
+/// The car a little behind where the plan predicted it, and the tick linearizing itself: it
+/// still starts from the prepared iterate (shifted back), not from the reference.
 #[test]
 fn a_tick_a_little_behind_the_prediction_keeps_the_warm_start() {
     let mut rti = nominal(2, 1);
+    rti.set_linearize_in_preparation(false);
     let reference = rti.reference().clone();
     // off the line, so that the reference is a poor start
     let mut state = state_on_line(&reference, 60.0);
@@ -239,6 +267,7 @@ fn a_tick_that_the_prediction_missed_runs_the_preparation_itself() {
     let hit = rti.tick(&state);
     assert!(hit.prediction_error.unwrap() < 1e-12, "{hit:?}");
     assert_eq!(hit.sqp_iterations, 1);
+    assert!(hit.prepared_qp);
     // 0.1 m to the side (e's scale is 1 m): within the tolerance
     state = rti.predict(DT).unwrap();
     Planner::prepare(&mut rti, DT);
@@ -246,6 +275,7 @@ fn a_tick_that_the_prediction_missed_runs_the_preparation_itself() {
     let near = rti.tick(&state);
     assert!((near.prediction_error.unwrap() - 0.1).abs() < 1e-9);
     assert_eq!(near.sqp_iterations, 1);
+    assert!(near.prepared_qp);
     // 0.5 m to the side: missed
     state = rti.predict(DT).unwrap();
     Planner::prepare(&mut rti, DT);
@@ -253,4 +283,120 @@ fn a_tick_that_the_prediction_missed_runs_the_preparation_itself() {
     let missed = rti.tick(&state);
     assert!((missed.prediction_error.unwrap() - 0.5).abs() < 1e-9);
     assert_eq!(missed.sqp_iterations, 3);
+    assert!(
+        !missed.prepared_qp,
+        "a missed prediction's QP is linearized anew"
+    );
+}
+
+/// The car where the plan predicted it: the tick solves the QP the preparation linearized,
+/// without re-simulating the particles, and plans what a tick that linearizes itself plans
+/// (the same iterate, the same particles: the same QP).
+#[test]
+fn a_tick_on_the_predicted_state_plans_what_linearizing_in_it_would() {
+    let (mut prepared, mut linearizing) = (risk_averse(true), risk_averse(false));
+    let reference = prepared.rti().reference().clone();
+    let mut state = state_on_line(&reference, 60.0);
+    state[ix::E] += 0.4;
+    prepared.tick(&state);
+    linearizing.tick(&state);
+    for _ in 0..6 {
+        state = prepared.rti().predict(RA_DT).unwrap();
+        let a = Planner::prepare(&mut prepared, RA_DT);
+        let b = Planner::prepare(&mut linearizing, RA_DT);
+        assert!(a.linearized && !b.linearized, "{a:?} {b:?}");
+        let p = prepared.tick(&state).clone();
+        let q = linearizing.tick(&state).clone();
+        assert!(p.status.is_fresh() && p.prepared_qp, "{p:?}");
+        assert!(!q.prepared_qp);
+        assert_eq!(p.s0, q.s0);
+        let (du, dx) = (
+            max_diff(&controls(&p), &controls(&q)),
+            max_diff(&states(&p), &states(&q)),
+        );
+        assert!(
+            du < 1e-9 && dx < 1e-9,
+            "plans differ by {du:.2e} (u), {dx:.2e} (x)"
+        );
+    }
+}
+
+/// The car 0.5 m behind where the plan predicted it (a node is 3 m): the tick solves the
+/// prepared QP, its node 0 where it was prepared and the car's state carried there. Its plan
+/// is close to the one a tick that linearizes at the car's `s` makes, and so is its
+/// prediction for the next tick, which counts the time the car takes to reach node 0. Two
+/// metres behind, the tick linearizes at the car's `s`.
+#[test]
+fn a_tick_a_little_off_the_predicted_s_solves_the_prepared_qp_there() {
+    let (mut prepared, mut linearizing) = (nominal(2, 1), nominal(2, 1));
+    linearizing.set_linearize_in_preparation(false);
+    let reference = prepared.reference().clone();
+    let mut state = state_on_line(&reference, 60.0);
+    state[ix::E] += 0.6;
+    for _ in 0..10 {
+        prepared.tick(&state);
+        linearizing.tick(&state);
+        state = prepared.predict(DT).unwrap();
+        Planner::prepare(&mut prepared, DT);
+        Planner::prepare(&mut linearizing, DT);
+    }
+    let mut behind = state;
+    behind[ix::T] -= 0.5;
+    let p = prepared.tick(&behind).clone();
+    let q = linearizing.tick(&behind).clone();
+    assert!(p.status.is_fresh() && p.prepared_qp && !q.prepared_qp);
+    assert_eq!(p.s0, state[ix::T], "node 0 stays where it was prepared");
+    assert!((q.s0 - behind[ix::T]).abs() < 1e-12);
+    // the carried state: 0.5 m on, slower by what the plan's deceleration takes off there
+    assert!((p.x[0][ix::V] - behind[ix::V]).abs() < 0.1);
+    let du = (0..20)
+        .map(|j| {
+            let s = state[ix::T] + j as f64;
+            max_diff(&p.control_at(s), &q.control_at(s))
+        })
+        .fold(0.0, f64::max);
+    let (next_p, next_q) = (
+        prepared.predict(DT).unwrap(),
+        linearizing.predict(DT).unwrap(),
+    );
+    println!(
+        "controls differ by {du:.2e}; predictions by {:.2e} m in s",
+        next_p[ix::T] - next_q[ix::T]
+    );
+    assert!(du < 0.02, "controls differ by {du:.3e}");
+    // without counting the time to node 0 the prediction would be 0.5 m ahead
+    assert!((next_p[ix::T] - next_q[ix::T]).abs() < 0.02);
+
+    Planner::prepare(&mut prepared, DT);
+    let mut far = prepared.predict(Duration::ZERO).unwrap();
+    far[ix::T] = prepared.iterate().s0 - 2.0;
+    let r = prepared.tick(&far).clone();
+    assert!(r.status.is_fresh() && !r.prepared_qp);
+    assert!((r.s0 - far[ix::T]).abs() < 1e-12);
+}
+
+/// With a tolerance for the prepared QP below the prediction tolerance, a tick that trusts its
+/// preparation but finds the car further off than the former linearizes at the car's state:
+/// one SQP iteration, not on the prepared QP.
+#[test]
+fn a_tick_beyond_the_prepared_qp_tolerance_linearizes_itself() {
+    let mut rti = nominal(2, 1);
+    rti.set_prediction_tolerance(0.2);
+    rti.set_prepared_qp_tolerance(0.05);
+    let reference = rti.reference().clone();
+    rti.tick(&state_on_line(&reference, 60.0));
+    let mut state = rti.predict(DT).unwrap();
+    Planner::prepare(&mut rti, DT);
+    let hit = rti.tick(&state).clone();
+    assert!(hit.prepared_qp && hit.sqp_iterations == 1, "{hit:?}");
+    state = rti.predict(DT).unwrap();
+    Planner::prepare(&mut rti, DT);
+    state[ix::E] += 0.1;
+    let near = rti.tick(&state).clone();
+    assert!((near.prediction_error.unwrap() - 0.1).abs() < 1e-9);
+    assert!(!near.prepared_qp && near.sqp_iterations == 1, "{near:?}");
+    assert!(
+        (near.s0 - state[ix::T]).abs() < 1e-12,
+        "linearized at the car's s"
+    );
 }

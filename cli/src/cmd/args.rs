@@ -82,6 +82,15 @@ pub struct IterationArgs {
     /// controller's, 0.2 for the risk-averse MPC; `inf`: always trust it).
     #[arg(long)]
     pub prediction_tolerance: Option<f64>,
+    /// Linearize in the tick, not at the end of the preparation: the tick then re-simulates
+    /// the particles from the state it ticks on before its QP (the build before December 22).
+    #[arg(long)]
+    pub linearize_in_tick: bool,
+    /// The largest prediction error (scaled) at which a tick solves the QP its preparation
+    /// linearized; further off it linearizes at the state it ticks on (default: the
+    /// controller's, 0.1 for the risk-averse MPC; `inf`: whenever it trusts the preparation).
+    #[arg(long)]
+    pub prepared_qp_tolerance: Option<f64>,
 }
 
 impl IterationArgs {
@@ -101,6 +110,17 @@ impl IterationArgs {
                  preparation), got {t}"
             );
             spec.prediction_tolerance = t;
+        }
+        if self.linearize_in_tick {
+            spec.linearize_in_preparation = false;
+        }
+        if let Some(t) = self.prepared_qp_tolerance {
+            anyhow::ensure!(
+                t >= 0.0,
+                "--prepared-qp-tolerance must be at least 0 (inf: whenever the preparation is \
+                 trusted), got {t}"
+            );
+            spec.prepared_qp_tolerance = t;
         }
         Ok(())
     }
