@@ -379,9 +379,9 @@ impl ControllerProcess {
             self.held_slots = self.held_slots.max(overdue);
             return Ok(false);
         }
-        while self.next_tick_ns <= now {
-            self.next_tick_ns += period;
-        }
+        // the first slot after `now`, in O(1): a loop over the slots missed would spin for
+        // long after a stall when the period is short
+        self.next_tick_ns += ((now - self.next_tick_ns) / period + 1) * period;
         self.held_slots = 0;
         let mut stall_ns = 0;
         if let Some(faults) = &mut self.faults {
