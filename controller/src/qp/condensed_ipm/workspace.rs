@@ -242,7 +242,7 @@ pub struct IpmWorkspace {
     pub s_nom: Matrix,
     /// The same for every particle, chain `i` in `[(i − 1)·ld·NX·N..]`: kept after
     /// condensing, with `p_part`, `q_part`, `r_part`, so that a QP whose vectors alone
-    /// changed is condensed again by its vectors ([`super::condense::recondense_vectors`]).
+    /// changed is condensed again by its vectors ([`crate::qp::QpBackend::solve_prepared`]).
     pub s_part: Matrix,
     /// The particles' `P = −C⁻¹A`, `Q = −C⁻¹Bn`, `R = −C⁻¹Dn`, `[dims.interval(i, k) − N]`.
     pub p_part: Vec<MatXX>,
