@@ -496,18 +496,17 @@ impl<B: QpBackend> Rti<B> {
             .plan
             .prediction_error
             .is_some_and(|e| e <= self.prepared_qp_tolerance);
-        let linearized = self.linearized.take();
         // the prepared QP's node 0 sits at the predicted `s`, at most half a node from the car
-        let carried = match linearized {
-            Some(_) if trusted && close && self.initialized && self.failures == 0 => {
-                self.carried_to(&x_init, s0, self.it.s0, 0.5 * ds)
-            }
+        let carried = match self.linearized.take() {
+            Some(lost) if trusted && close && self.initialized && self.failures == 0 => self
+                .carried_to(&x_init, s0, self.it.s0, 0.5 * ds)
+                .map(|(x0, lead)| (x0, lead, lost)),
             _ => None,
         };
         let deadline = self.tick_budget.map(|b| start + b);
         self.sqp.set_qp_deadline(deadline);
-        self.lead = carried.map_or(0.0, |(_, lead)| lead);
-        let mut report = if let (Some((x0, _)), Some(lost)) = (carried, linearized) {
+        self.lead = carried.map_or(0.0, |(_, lead, _)| lead);
+        let mut report = if let Some((x0, _, lost)) = carried {
             let t = Instant::now();
             let u0 = self.it.u[0];
             self.set_initial_node(&x0, u0);
