@@ -64,9 +64,10 @@ impl TickBudgetArg {
     }
 }
 
-/// `--sqp-iterations`, `--prepare-iterations`, `--prediction-tolerance`: how a controller
-/// spends its SQP iterations between the tick and the preparation after it
-/// (`controller::rti`, "Preparation and feedback").
+/// `--sqp-iterations`, `--prepare-iterations`, `--prediction-tolerance`,
+/// `--linearize-in-tick`, `--prepared-qp-tolerance`: how a controller spends its SQP
+/// iterations between the tick and the preparation after it (`controller::rti`,
+/// "Preparation and feedback").
 #[derive(Clone, Copy, Debug, Default, clap::Args)]
 pub struct IterationArgs {
     /// SQP iterations per controller tick (default 1, the paper's real-time iteration).
@@ -104,24 +105,29 @@ impl IterationArgs {
             spec.preparation_iterations = n;
         }
         if let Some(t) = self.prediction_tolerance {
-            anyhow::ensure!(
-                t >= 0.0,
-                "--prediction-tolerance must be at least 0 (inf: always trust the \
-                 preparation), got {t}"
-            );
-            spec.prediction_tolerance = t;
+            spec.prediction_tolerance =
+                tolerance("--prediction-tolerance", t, "always trust the preparation")?;
         }
         if self.linearize_in_tick {
             spec.linearize_in_preparation = false;
         }
         if let Some(t) = self.prepared_qp_tolerance {
-            anyhow::ensure!(
-                t >= 0.0,
-                "--prepared-qp-tolerance must be at least 0 (inf: whenever the preparation is \
-                 trusted), got {t}"
-            );
-            spec.prepared_qp_tolerance = t;
+            spec.prepared_qp_tolerance = tolerance(
+                "--prepared-qp-tolerance",
+                t,
+                "whenever the preparation is trusted",
+            )?;
         }
         Ok(())
     }
+}
+
+/// A scaled prediction-error tolerance from `flag`: at least 0 (NaN is not), `inf` meaning
+/// `infinite`.
+fn tolerance(flag: &str, t: f64, infinite: &str) -> anyhow::Result<f64> {
+    anyhow::ensure!(
+        t >= 0.0,
+        "{flag} must be at least 0 (inf: {infinite}), got {t}"
+    );
+    Ok(t)
 }
