@@ -219,9 +219,13 @@ impl CondensedIpm {
     /// Whether `qp` and `sol` have this backend's dimensions and structure and `qp` holds only
     /// numbers it may see.
     fn accepts(&self, qp: &MpcQp, sol: &QpSolution) -> bool {
+        self.accepts_qp(qp) && kkt::shapes_match(qp, sol)
+    }
+
+    /// [`CondensedIpm::accepts`] without the solution.
+    fn accepts_qp(&self, qp: &MpcQp) -> bool {
         let bounds_ok = |lo: f64, hi: f64| lo != f64::INFINITY && hi != f64::NEG_INFINITY;
         qp.dims == self.ws.layout.dims
-            && kkt::shapes_match(qp, sol)
             && qp.cvar.as_ref().is_none_or(|c| c.e_index == ix::E)
             && qp.is_finite()
             && qp
@@ -292,9 +296,8 @@ impl QpBackend for CondensedIpm {
     }
 
     fn prepare_matrices(&mut self, qp: &MpcQp, worker: Option<&Worker>) {
-        self.condensed = qp.dims == self.ws.layout.dims
-            && qp.is_finite()
-            && condense::condense_in_place(&mut self.ws, qp, worker).is_ok();
+        self.condensed =
+            self.accepts_qp(qp) && condense::condense_in_place(&mut self.ws, qp, worker).is_ok();
     }
 
     fn solve_prepared(
