@@ -857,3 +857,63 @@ fn a_prepared_solve_without_a_good_preparation_condenses_the_whole_qp() {
         QpStatus::NumericalError
     );
 }
+
+/// A particle whose linearization is so unstable that its condensed sensitivities pass
+/// `sensitivity_cap` (here `≈ 4¹⁶`) cannot be condensed: the solve is a `NumericalError` at
+/// once, where uncapped the IPM spends its iterations on a Hessian swamped by rounding and
+/// returns a step far off clarabel's. A stable QP gives the same bits with or without the cap.
+#[test]
+fn a_particle_beyond_the_sensitivity_cap_is_a_numerical_error_at_once() {
+    let d = dims(16, 3, 1);
+    let (mut qp, _) = random_qp(&mut rng(41), d, &Shape::default());
+    let uncapped = CondensedIpmSettings {
+        sensitivity_cap: f64::INFINITY,
+        ..tight_ipm()
+    };
+    let mut ours = CondensedIpm::setup(&d, &tight_ipm()).unwrap();
+    let mut free = CondensedIpm::setup(&d, &uncapped).unwrap();
+    let (mut a, mut b) = (QpSolution::new(&d), QpSolution::new(&d));
+    assert_eq!(ours.solve(&qp, &mut a), QpStatus::Solved);
+    assert_eq!(free.solve(&qp, &mut b), QpStatus::Solved);
+    assert_eq!(max_diff(&a, &b), 0.0);
+
+    // particle 2: P = −C⁻¹A ≈ 4 I, so S_16 reaches ≈ 4¹⁶ ≈ 4e9
+    for k in 0..d.horizon {
+        qp.dynamics[d.interval(2, k)].a *= 4.0;
+    }
+    let mut reference = QpSolution::new(&d);
+    let mut theirs = ClarabelBackend::setup(&d, &tight_clarabel()).unwrap();
+    let status = theirs.solve(&qp, &mut reference);
+    assert!(status.is_usable(), "clarabel: {status:?}");
+    let mut rough = QpSolution::new(&d);
+    let status = free.solve(&qp, &mut rough);
+    assert_ne!(status, QpStatus::Solved);
+    let (steps, _) = primal_diff(&rough, &reference);
+    assert!(
+        !status.is_usable() || steps > 1.0,
+        "uncapped: {status:?}, {steps:e}"
+    );
+
+    let mut sol = QpSolution::new(&d);
+    assert_eq!(ours.solve(&qp, &mut sol), QpStatus::NumericalError);
+    assert_eq!(sol.iterations, 0);
+}
+
+/// A cap that is not a positive number is a setup error.
+#[test]
+fn a_bad_sensitivity_cap_is_a_setup_error() {
+    let d = dims(8, 2, 1);
+    for cap in [0.0, -1.0, f64::NAN] {
+        let set = CondensedIpmSettings {
+            sensitivity_cap: cap,
+            ..CondensedIpmSettings::default()
+        };
+        assert!(
+            matches!(
+                CondensedIpm::setup(&d, &set),
+                Err(SetupError::Settings { .. })
+            ),
+            "cap {cap}"
+        );
+    }
+}

@@ -17,6 +17,17 @@
 //! staircase Gram update over its `NX·N` columns; the CVaR rows' gradients are the `e` columns.
 //! Per chain that is about `3·NX²·N²` flops per product of the recursion (one for the nominal
 //! chain, two for a particle) and `NX·3N³` for the Gram: 1.0–1.2 Mflop at N = 32.
+//!
+//! # Chains too unstable to condense
+//! A particle that slides can have a linearization so unstable that its `S_k` grow like
+//! `‖P‖^k`: `1e15` after 32 intervals has been seen at M = 100. Its `Sᵀ diag(hx) S` then puts
+//! `1e13`–`1e21` on the Hessian's diagonal, whose smallest curvature is `1e-3`: the sum has
+//! lost that curvature to rounding, no regularization the factorization can afford brings it
+//! back, and an IPM run on it either fails after many iterations or ends `AlmostSolved` with
+//! steps of `1e18`. Condensing therefore stops at the first `S_k` with an entry beyond
+//! [`super::CondensedIpmSettings::sensitivity_cap`]: the QP is a `NumericalError` at once, and
+//! the real-time iteration keeps its last plan and restarts the particles, as after any
+//! failed QP. Below the cap nothing changes, to the bit.
 
 use model::{NU, NX};
 
@@ -29,9 +40,10 @@ use crate::dense::{self, mul};
 use crate::qp::{MatXU, MatXX, MpcQp, VecX};
 use crate::worker::Worker;
 
-/// A `C` block was singular.
+/// The QP cannot be condensed: a `C` block was singular, or a particle's sensitivities
+/// passed the cap (module docs, "Chains too unstable to condense").
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct SingularDynamics;
+pub struct Uncondensable;
 
 /// Condense `qp` into `ws.h`, `ws.f`, `ws.at` and the sides' right-hand sides and mask.
 /// With `worker`, the chains' Gram updates split their output columns with it
@@ -40,7 +52,7 @@ pub fn condense_in_place(
     ws: &mut IpmWorkspace,
     qp: &MpcQp,
     worker: Option<&Worker>,
-) -> Result<(), SingularDynamics> {
+) -> Result<(), Uncondensable> {
     let l = ws.layout;
     ws.h.fill(0.0);
     ws.f.fill(0.0);
@@ -81,21 +93,21 @@ pub fn recondense_vectors(ws: &mut IpmWorkspace, qp: &MpcQp) {
     sides(ws, qp);
 }
 
-fn inverse(c: &MatXX) -> Result<MatXX, SingularDynamics> {
+fn inverse(c: &MatXX) -> Result<MatXX, Uncondensable> {
     finite(dense::inverse(c))
 }
 
 /// [`inverse`] by [`block8`] (512-bit registers where the CPU has them).
-fn block_inverse(isa: kernels::Isa, c: &MatXX) -> Result<MatXX, SingularDynamics> {
+fn block_inverse(isa: kernels::Isa, c: &MatXX) -> Result<MatXX, Uncondensable> {
     finite(block8::inverse(isa, c))
 }
 
-fn finite(inv: Option<MatXX>) -> Result<MatXX, SingularDynamics> {
-    let inv = inv.ok_or(SingularDynamics)?;
+fn finite(inv: Option<MatXX>) -> Result<MatXX, Uncondensable> {
+    let inv = inv.ok_or(Uncondensable)?;
     if inv.iter().all(|v| v.is_finite()) {
         Ok(inv)
     } else {
-        Err(SingularDynamics)
+        Err(Uncondensable)
     }
 }
 
@@ -158,7 +170,7 @@ fn nominal_chain(
     ws: &mut IpmWorkspace,
     qp: &MpcQp,
     worker: Option<&Worker>,
-) -> Result<(), SingularDynamics> {
+) -> Result<(), Uncondensable> {
     let l = ws.layout;
     let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
     ws.c_nom[0] = VecX::zeros();
@@ -334,7 +346,7 @@ fn particle_chain(
     qp: &MpcQp,
     i: usize,
     worker: Option<&Worker>,
-) -> Result<(), SingularDynamics> {
+) -> Result<(), Uncondensable> {
     let l = ws.layout;
     let (d, ld, blk) = (&l.dims, l.ld, l.ld * NX);
     let cv = qp.cvar.as_ref().expect("particles have CVaR data");
@@ -380,6 +392,13 @@ fn particle_chain(
             add_rows(&mut s[k * blk..], ld, NU * (k - 1), &bu, false);
         }
         add_rows(&mut s[k * blk..], ld, NU * k, &du, true);
+        let cap = ws.sensitivity_cap;
+        if s[k * blk..(k + 1) * blk]
+            .iter()
+            .any(|v| v.is_nan() || v.abs() > cap)
+        {
+            return Err(Uncondensable);
+        }
         // CVaR rows (i, k + 1): gradient = column e of S_{k+1}ᵀ
         ws.at[l.col_cvar(i, k + 1) * ld..][..ld]
             .copy_from_slice(&s[k * blk + e * ld..k * blk + (e + 1) * ld]);

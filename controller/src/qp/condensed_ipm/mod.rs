@@ -60,6 +60,13 @@ use super::{InitialNode, MpcQp, QpBackend, QpDims, QpSolution, QpStatus, SetupEr
 use crate::worker::Worker;
 use ipm::Outcome;
 
+/// [`CondensedIpmSettings::sensitivity_cap`]'s default. On the dry lap at M = 100 the largest
+/// entry of a particle's `S_k` was below `1e2` in 96 % of the condensings and reached `1e15`;
+/// every cold start whose factorization failed even at the largest regularization had a
+/// condensed Hessian diagonal of `1e13`–`1e21`, a chain's `S` of `1e6` or more. At M = 10 on
+/// the same lap no chain passed `1e6`.
+pub const SENSITIVITY_CAP: f64 = 1e6;
+
 /// Settings of [`CondensedIpm`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct CondensedIpmSettings {
@@ -107,6 +114,10 @@ pub struct CondensedIpmSettings {
     /// Instruction set of the dense kernels; `None` picks the best the CPU has (a specific one
     /// is for benchmarks and tests, and must be available).
     pub isa: Option<Isa>,
+    /// Largest entry of a particle's condensed sensitivities `S_k` (scaled units) that
+    /// condensing accepts; beyond it the QP is a [`QpStatus::NumericalError`] at once
+    /// (`condense`, "Chains too unstable to condense"). `∞`: no cap.
+    pub sensitivity_cap: f64,
 }
 
 impl Default for CondensedIpmSettings {
@@ -129,6 +140,7 @@ impl Default for CondensedIpmSettings {
             warm_start: true,
             warm_start_floor: 1e-2,
             isa: None,
+            sensitivity_cap: SENSITIVITY_CAP,
         }
     }
 }
@@ -168,6 +180,9 @@ impl CondensedIpmSettings {
         }
         if !(self.warm_start_floor.is_finite() && self.warm_start_floor > 0.0) {
             return bad("condensed IPM warm_start_floor must be finite and > 0");
+        }
+        if self.sensitivity_cap.is_nan() || self.sensitivity_cap <= 0.0 {
+            return bad("condensed IPM sensitivity_cap must be > 0 (∞: no cap)");
         }
         Ok(())
     }
@@ -261,6 +276,7 @@ impl QpBackend for CondensedIpm {
             });
         }
         let mut ws = IpmWorkspace::new(dims);
+        ws.sensitivity_cap = settings.sensitivity_cap;
         if let Some(isa) = settings.isa {
             if !isa.available() {
                 return Err(SetupError::Unsupported {

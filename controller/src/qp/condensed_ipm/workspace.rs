@@ -253,6 +253,8 @@ pub struct IpmWorkspace {
     pub c_part: Vec<VecX>,
     /// Weights `hx` of the current chain's `Sᵀ` columns, `[NX·(k − 1) + j]`.
     pub chain_w: Vec<f64>,
+    /// [`super::CondensedIpmSettings::sensitivity_cap`].
+    pub sensitivity_cap: f64,
 
     // ---- condensed QP ----
     /// Condensed Hessian of `(Δū, Δξ)`, `ld × ld`, both triangles (the `Δy` Hessian is `h_y I`).
@@ -363,6 +365,7 @@ impl IpmWorkspace {
             c_nom: vec![VecX::zeros(); n + 1],
             c_part: vec![VecX::zeros(); n + 1],
             chain_w: vec![0.0; NX * n],
+            sensitivity_cap: f64::INFINITY,
             h: matrix(l.ld * l.ld),
             f: vec![0.0; l.nw],
             f0: 0.0,
