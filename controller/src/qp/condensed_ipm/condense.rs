@@ -392,11 +392,14 @@ fn particle_chain(
             add_rows(&mut s[k * blk..], ld, NU * (k - 1), &bu, false);
         }
         add_rows(&mut s[k * blk..], ld, NU * k, &du, true);
+        // only the rows of `ū_1..ū_{k+1}`: the rest of the block is the staircase's zeros
         let cap = ws.sensitivity_cap;
-        if s[k * blk..(k + 1) * blk]
-            .iter()
-            .any(|v| v.is_nan() || v.abs() > cap)
-        {
+        let rows = NU * (k + 1);
+        if (0..NX).any(|j| {
+            s[k * blk + j * ld..][..rows]
+                .iter()
+                .any(|v| v.is_nan() || v.abs() > cap)
+        }) {
             return Err(Uncondensable);
         }
         // CVaR rows (i, k + 1): gradient = column e of S_{k+1}ᵀ
