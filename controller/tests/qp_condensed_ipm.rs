@@ -917,3 +917,72 @@ fn a_bad_sensitivity_cap_is_a_setup_error() {
         );
     }
 }
+
+/// Near the end of a solve a step can go backwards: a residual grows by orders of magnitude
+/// in one step, because the weights `z/s` reach `1e13` and the direction loses its accuracy.
+/// With `stop_going_backwards`, once an iterate has met the reduced tolerances the solve stops
+/// at such a step and returns the last such iterate as AlmostSolved: stationary in the full
+/// space and clarabel's solution. Without the rule (the default) the same QPs end on a later
+/// iterate far from stationary, or take more iterations.
+#[test]
+fn a_step_that_goes_backwards_ends_the_solve_with_the_iterate_before_it() {
+    let off = CondensedIpmSettings::default();
+    assert!(!off.stop_going_backwards);
+    let on = CondensedIpmSettings {
+        stop_going_backwards: true,
+        ..off.clone()
+    };
+    let (mut found, mut worse_without) = (0, 0);
+    for m in [1, 4] {
+        let d = dims(32, m, 1);
+        let mut with = CondensedIpm::setup(&d, &on).unwrap();
+        let mut without = CondensedIpm::setup(&d, &off).unwrap();
+        let mut reference = ClarabelBackend::setup(&d, &tight_clarabel()).unwrap();
+        let (mut a, mut b, mut r) = (
+            QpSolution::new(&d),
+            QpSolution::new(&d),
+            QpSolution::new(&d),
+        );
+        for seed in 0..300 {
+            let (qp, _) = random_qp(&mut rng(seed), d, &Shape::default());
+            with.reset_warm_start();
+            let status = with.solve(&qp, &mut a);
+            if !with.stats().went_backwards {
+                continue;
+            }
+            found += 1;
+            let what = format!("M = {m}, seed {seed}");
+            assert_eq!(status, QpStatus::AlmostSolved, "{what}");
+            let rel = kkt::relative_residuals(&qp, &a).max();
+            assert!(rel <= 1e-5, "{what}: full-space residual {rel:e}");
+            assert_eq!(reference.solve(&qp, &mut r), QpStatus::Solved, "{what}");
+            let (primal, _) = primal_diff(&a, &r);
+            assert!(
+                primal <= 1e-6,
+                "{what}: {primal:e} from clarabel's solution"
+            );
+
+            without.reset_warm_start();
+            let status_without = without.solve(&qp, &mut b);
+            assert!(!without.stats().went_backwards);
+            assert!(
+                b.iterations >= a.iterations,
+                "{what}: fewer iterations without"
+            );
+            let rel_without = kkt::relative_residuals(&qp, &b).max();
+            println!(
+                "{what}: {} iterations, residual {rel:.1e}; without the rule {status_without:?} \
+                 after {}, residual {rel_without:.1e}",
+                a.iterations, b.iterations
+            );
+            if rel_without > 1e3 * rel.max(1e-7) || b.iterations > a.iterations + 5 {
+                worse_without += 1;
+            }
+        }
+    }
+    assert!(found >= 3, "only {found} QPs went backwards");
+    assert!(
+        2 * worse_without >= found,
+        "only {worse_without} of {found} were worse without the rule"
+    );
+}

@@ -48,6 +48,10 @@
 //!   [`FULL_SPACE_RETRIES`] more iterations, then ends AlmostSolved; a non-finite full-space
 //!   value is a numerical error. AlmostSolved otherwise: the first test with the reduced
 //!   tolerances, when the iteration stalls or runs out.
+//! * Going backwards (clarabel's rule, [`went_backwards`], with
+//!   `CondensedIpmSettings::stop_going_backwards`): once an iterate has met the reduced
+//!   tolerances, a step that multiplies a residual by more than 100 ends the solve with the
+//!   last iterate that met them, AlmostSolved.
 //! * Primal infeasible: the duals approach a Farkas certificate — with `ẑ = z/‖z‖∞`,
 //!   `hᵀẑ < −tol_infeas` and `‖Gᵀẑ‖∞ ≤ tol_infeas·|hᵀẑ|` while the primal residual is not
 //!   converged. For a feasible problem `hᵀz ≥ wᵀGᵀz` at any feasible `w`, so this cannot hold
@@ -569,6 +573,25 @@ fn warm_start(ws: &mut IpmWorkspace, set: &CondensedIpmSettings) -> bool {
 /// iterations only cost (docs/mpc-log.md, "The full-space check").
 const FULL_SPACE_RETRIES: u32 = 2;
 
+/// Growth of a residual in one step that counts as going backwards ([`went_backwards`]).
+const BACKWARDS_GROWTH: f64 = 100.0;
+
+/// Whether the step from the iterate measured `prev` to the one measured `m` went backwards:
+/// a residual grew by more than [`BACKWARDS_GROWTH`] to beyond `BACKWARDS_GROWTH · tol_feas`.
+/// Clarabel's rule ("going backwards", `check_termination`). Near the end of a solve the
+/// weights `z/s` reach `1e13` and a direction's dual-residual block can be wrong by far more
+/// than the residual it should remove. The iterations after such a step wander: on the dry
+/// lap at M = 10, 5 % of the QPs went on for up to 70 more iterations and then collapsed,
+/// to be returned as their last iterate that met the reduced tolerances. With the setting,
+/// once one has, the solve ends at the first such step and returns the last one
+/// (docs/mpc-log.md, "The IPM going backwards").
+fn went_backwards(m: &Measure, prev: &Measure, tol_feas: f64) -> bool {
+    let grew = |now: f64, before: f64| {
+        now > BACKWARDS_GROWTH * tol_feas && now > BACKWARDS_GROWTH * before
+    };
+    grew(m.dres, prev.dres) || grew(m.pres, prev.pres)
+}
+
 /// Run the method on the condensed QP in `ws`; returns the outcome and the iterations taken.
 /// Past `deadline` no further iteration starts. An iterate that meets the tolerances is
 /// Solved only if `full_space` (the full-space stationarity, relative, of the current
@@ -606,6 +629,8 @@ pub fn run(
     let mut exact = true;
     // whether `ws.best` holds an iterate that met the reduced tolerances
     let mut best = false;
+    // the previous iterate's residuals, for the rule against going backwards
+    let mut prev: Option<Measure> = None;
     let outcome = loop {
         let mut m = measure(ws);
         if converged(&m) && !exact {
@@ -615,6 +640,14 @@ pub fn run(
         if !m.finite {
             break Outcome::NumericalError;
         }
+        if set.stop_going_backwards
+            && best
+            && prev.is_some_and(|p| went_backwards(&m, &p, set.tol_feas))
+        {
+            ws.stats.went_backwards = true;
+            break Outcome::NumericalError; // returned below as AlmostSolved, with `ws.best`
+        }
+        prev = Some(m);
         if converged(&m) {
             let stationarity = full_space(ws);
             if !stationarity.is_finite() {

@@ -118,6 +118,13 @@ pub struct CondensedIpmSettings {
     /// condensing accepts; beyond it the QP is a [`QpStatus::NumericalError`] at once
     /// (`condense`, "Chains too unstable to condense"). `∞`: no cap.
     pub sensitivity_cap: f64,
+    /// End the solve at the first step that goes backwards once an iterate has met the
+    /// reduced tolerances, returning the last such iterate as [`QpStatus::AlmostSolved`]
+    /// (clarabel's rule; `ipm::went_backwards`). Off, the default, the iteration goes on to
+    /// its limit or its collapse and returns that iterate then. On, the risk-averse tick's p99
+    /// at M = 10 falls by a quarter, but the closed loop completed 476 of 480 runs against 479
+    /// (docs/mpc-log.md, "The IPM going backwards").
+    pub stop_going_backwards: bool,
 }
 
 impl Default for CondensedIpmSettings {
@@ -141,6 +148,7 @@ impl Default for CondensedIpmSettings {
             warm_start_floor: 1e-2,
             isa: None,
             sensitivity_cap: SENSITIVITY_CAP,
+            stop_going_backwards: false,
         }
     }
 }

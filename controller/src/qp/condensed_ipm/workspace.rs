@@ -222,6 +222,8 @@ pub struct IpmStats {
     pub refinements: u32,
     /// Iterates that met the condensed tolerances but not the full-space stationarity.
     pub full_space_rejections: u32,
+    /// The solve ended because a step went backwards (`ipm::went_backwards`).
+    pub went_backwards: bool,
 }
 
 /// Every buffer of the backend (see the module docs for the layouts).
