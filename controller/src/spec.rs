@@ -128,6 +128,9 @@ pub struct ControllerSpec {
     /// Whether a preparation ends by linearizing for the next tick, which then only solves
     /// and searches ([`Rti::set_linearize_in_preparation`]); with no preparation, moot.
     pub linearize_in_preparation: bool,
+    /// Whether the condensed IPM ends a solve at a step that goes backwards
+    /// ([`CondensedIpmSettings::stop_going_backwards`]; off by default).
+    pub qp_stop_going_backwards: bool,
     /// Whether the plans ask the actuator to track them with their feedback law
     /// (`shared_types::plan_flags::FEEDBACK`).
     pub plan_feedback: bool,
@@ -256,6 +259,7 @@ impl ControllerSpec {
             prediction_tolerance: f64::INFINITY,
             prepared_qp_tolerance: f64::INFINITY,
             linearize_in_preparation: true,
+            qp_stop_going_backwards: false,
             plan_feedback: false,
             tick_budget: None,
         }
@@ -314,7 +318,10 @@ pub fn build(
             vehicle,
             tires,
             reference,
-            &condensed_ipm_settings(spec.kind),
+            &CondensedIpmSettings {
+                stop_going_backwards: spec.qp_stop_going_backwards,
+                ..condensed_ipm_settings(spec.kind)
+            },
         ),
         BackendKind::Clarabel => build_with::<ClarabelBackend>(
             spec,

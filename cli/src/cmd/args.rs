@@ -92,6 +92,11 @@ pub struct IterationArgs {
     /// controller's, 0.1 for the risk-averse MPC; `inf`: whenever it trusts the preparation).
     #[arg(long)]
     pub prepared_qp_tolerance: Option<f64>,
+    /// End a condensed-IPM solve at a step that goes backwards, with its last iterate that met
+    /// the reduced tolerances (clarabel's rule; off by default, docs/mpc-log.md, "The IPM going
+    /// backwards").
+    #[arg(long)]
+    pub qp_stop_going_backwards: bool,
 }
 
 impl IterationArgs {
@@ -110,6 +115,9 @@ impl IterationArgs {
         }
         if self.linearize_in_tick {
             spec.linearize_in_preparation = false;
+        }
+        if self.qp_stop_going_backwards {
+            spec.qp_stop_going_backwards = true;
         }
         if let Some(t) = self.prepared_qp_tolerance {
             spec.prepared_qp_tolerance = tolerance(
