@@ -1,19 +1,21 @@
-//! `8 × 8` block algebra (`NX = 8` rows) in 512-bit registers, one register per column of
-//! eight `f64`: the inverse of the chord method's iteration matrices and the product of a
-//! chord iteration ([`crate::ocp`]), and condensing's particle blocks (`C⁻¹` and the
-//! products with it, `qp::condensed_ipm::condense`).
+//! `8 × 8` block algebra (`NX = 8` rows) with fused multiply–adds: the inverse of the chord
+//! method's iteration matrices and the product of a chord iteration ([`crate::ocp`]), and
+//! condensing's particle blocks (`C⁻¹` and the products with it, `qp::condensed_ipm::condense`).
 //!
-//! On [`Isa::Avx512`] a product is a chain of fused multiply–adds per output column, and the
-//! inverse is Gauss–Jordan elimination with partial pivoting on the sixteen columns of
-//! `[A | I]`, a row operation being one multiply–add per column. These round differently
-//! from [`dense`]'s nalgebra-identical loops (fused multiply–adds; Gauss–Jordan instead of
-//! LU and two triangular solves); the tests below hold them within a few ulps of nalgebra.
-//! The other instruction sets use [`dense`] and keep nalgebra's bits. A chord iteration
-//! evaluates its residual exactly, so the inverse's rounding can only change how fast it
-//! converges, not what it converges to; the condensed IPM checks its solution in the full
-//! space, so condensing's rounding cannot make a `Solved` one worse than its tolerance.
-//! docs/mpc-log.md, "The chord iterations in 512-bit registers" and "The full-space check",
-//! has the measurements.
+//! On [`Isa::Avx512`] a column of eight `f64` is one 512-bit register: a product is a chain of
+//! fused multiply–adds per output column, and the inverse is Gauss–Jordan elimination with
+//! partial pivoting on the sixteen columns of `[A | I]`, a row operation being one
+//! multiply–add per column. On [`Isa::Avx2Fma`] the same operations in the same order run on
+//! plain `f64` lanes with `mul_add`, which the compiler vectorizes over the eight rows: every
+//! operation is an IEEE one with one rounding (the pivot search and the row swaps are exact),
+//! so the two give the same bits. Both round differently from [`dense`]'s nalgebra-identical
+//! loops (fused multiply–adds; Gauss–Jordan instead of LU and two triangular solves); the
+//! tests below hold them within a few ulps of nalgebra. [`Isa::Portable`] uses [`dense`] and
+//! keeps nalgebra's bits. A chord iteration evaluates its residual exactly, so the inverse's
+//! rounding can only change how fast it converges, not what it converges to; the condensed
+//! IPM checks its solution in the full space, so condensing's rounding cannot make a `Solved`
+//! one worse than its tolerance. docs/mpc-log.md, "The chord iterations in 512-bit registers",
+//! "The full-space check" and "The 8 × 8 blocks with AVX2", has the measurements.
 
 use nalgebra::SMatrix;
 
@@ -34,6 +36,11 @@ pub fn mul<const C: usize>(isa: Isa, a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatr
         // is a cached load).
         return unsafe { avx512::mul(a, b) };
     }
+    #[cfg(target_arch = "x86_64")]
+    if isa != Isa::Portable && has_fma() {
+        // SAFETY: the CPU has AVX2 and FMA (checked).
+        return unsafe { fma::mul(a, b) };
+    }
     let _ = isa;
     dense::mul(a, b)
 }
@@ -47,8 +54,153 @@ pub fn inverse(isa: Isa, a: &MatXX) -> Option<MatXX> {
         // SAFETY: as in `mul`.
         return unsafe { avx512::inverse(a) };
     }
+    #[cfg(target_arch = "x86_64")]
+    if isa != Isa::Portable && has_fma() {
+        // SAFETY: as in `mul`.
+        return unsafe { fma::inverse(a) };
+    }
     let _ = isa;
     dense::inverse(a)
+}
+
+/// Whether the CPU has AVX2 and FMA (cached loads after the first call).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn has_fma() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+}
+
+/// The [`avx512`] kernels' arithmetic in two 256-bit registers a column (rows 0–3 and
+/// 4–7): every fused multiply–add of theirs is one here, lane for lane, so the same bits on
+/// CPUs without AVX-512 (module docs).
+#[cfg(target_arch = "x86_64")]
+mod fma {
+    use std::arch::x86_64::{
+        __m256d, _mm256_add_pd, _mm256_fmadd_pd, _mm256_fnmadd_pd, _mm256_loadu_pd, _mm256_mul_pd,
+        _mm256_set1_pd, _mm256_storeu_pd,
+    };
+
+    use nalgebra::{ArrayStorage, SMatrix};
+
+    use super::R;
+    use crate::qp::MatXX;
+
+    /// A column's two halves.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn load(col: &[f64; R]) -> [__m256d; 2] {
+        // SAFETY: four `f64` from offsets 0 and 4 of an eight-entry array; unaligned loads
+        // are allowed.
+        unsafe {
+            [
+                _mm256_loadu_pd(col.as_ptr()),
+                _mm256_loadu_pd(col[4..].as_ptr()),
+            ]
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn store(col: &mut [f64; R], v: [__m256d; 2]) {
+        // SAFETY: as in `load`.
+        unsafe {
+            _mm256_storeu_pd(col.as_mut_ptr(), v[0]);
+            _mm256_storeu_pd(col[4..].as_mut_ptr(), v[1]);
+        }
+    }
+
+    /// [`super::mul`]: output column `c` is `Σ_k A_k b_kc`, two chains of fused
+    /// multiply–adds (even and odd `k`) added at the end, as `avx512::mul`.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn mul<const C: usize>(a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatrix<f64, R, C> {
+        let ac: [[__m256d; 2]; R] = std::array::from_fn(|k| load(&a.data.0[k]));
+        let mut out = [[0.0; R]; C];
+        for (o, bc) in out.iter_mut().zip(&b.data.0) {
+            let (b0, b1) = (_mm256_set1_pd(bc[0]), _mm256_set1_pd(bc[1]));
+            let mut even = [_mm256_mul_pd(ac[0][0], b0), _mm256_mul_pd(ac[0][1], b0)];
+            let mut odd = [_mm256_mul_pd(ac[1][0], b1), _mm256_mul_pd(ac[1][1], b1)];
+            for k in (2..R).step_by(2) {
+                let (bk, bk1) = (_mm256_set1_pd(bc[k]), _mm256_set1_pd(bc[k + 1]));
+                for h in 0..2 {
+                    even[h] = _mm256_fmadd_pd(ac[k][h], bk, even[h]);
+                    odd[h] = _mm256_fmadd_pd(ac[k + 1][h], bk1, odd[h]);
+                }
+            }
+            store(
+                o,
+                [
+                    _mm256_add_pd(even[0], odd[0]),
+                    _mm256_add_pd(even[1], odd[1]),
+                ],
+            );
+        }
+        SMatrix::from_data(ArrayStorage(out))
+    }
+
+    /// [`super::inverse`] by Gauss–Jordan elimination on `[A | I]`, step by step as
+    /// `avx512::inverse`.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn inverse(a: &MatXX) -> Option<MatXX> {
+        let mut m = a.data.0;
+        let mut x = MatXX::identity().data.0;
+        let done = gauss_jordan_step::<0>(&mut m, &mut x)
+            && gauss_jordan_step::<1>(&mut m, &mut x)
+            && gauss_jordan_step::<2>(&mut m, &mut x)
+            && gauss_jordan_step::<3>(&mut m, &mut x)
+            && gauss_jordan_step::<4>(&mut m, &mut x)
+            && gauss_jordan_step::<5>(&mut m, &mut x)
+            && gauss_jordan_step::<6>(&mut m, &mut x)
+            && gauss_jordan_step::<7>(&mut m, &mut x);
+        if !done {
+            return None;
+        }
+        Some(SMatrix::from_data(ArrayStorage(x)))
+    }
+
+    /// Step `I`: pivot on column `I` of `m`, the first row `r ≥ I` of largest magnitude, and
+    /// eliminate it from every other row of `[m | x]`. `false` if the pivot is zero, or a
+    /// candidate is NaN. (`I` a constant, so that every index is one.)
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    fn gauss_jordan_step<const I: usize>(m: &mut [[f64; R]; R], x: &mut [[f64; R]; R]) -> bool {
+        let i = I;
+        let (mut best, mut at) = (0.0, None);
+        for (r, v) in m[i].iter().enumerate().skip(i) {
+            let mag = v.abs();
+            if mag.is_nan() {
+                return false;
+            }
+            if mag > best {
+                (best, at) = (mag, Some(r));
+            }
+        }
+        let Some(r) = at else {
+            return false;
+        };
+        if r != i {
+            for col in m[i..].iter_mut().chain(x.iter_mut()) {
+                col.swap(i, r);
+            }
+        }
+        // Row `i` over the pivot `p`, and from every other row its multiple of it, in one
+        // multiply–add per entry: `v − g_r v_i` with `g_r = m_ri / p` (r ≠ i) and
+        // `g_i = (p − 1) / p`. Column `i` itself is not read again.
+        let p = m[i][i];
+        let g = load(&std::array::from_fn(|q| {
+            (if q == i { p - 1.0 } else { m[i][q] }) / p
+        }));
+        for col in m[i + 1..].iter_mut().chain(x.iter_mut()) {
+            let (v, v_i) = (load(col), _mm256_set1_pd(col[i]));
+            store(
+                col,
+                [
+                    _mm256_fnmadd_pd(g[0], v_i, v[0]),
+                    _mm256_fnmadd_pd(g[1], v_i, v[1]),
+                ],
+            );
+        }
+        true
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -255,6 +407,71 @@ mod tests {
                 );
                 let err = (inv - expected).amax() / expected.amax();
                 assert!(err <= 1e-14 * cond, "{isa:?}: relative difference {err:e}");
+            }
+        }
+    }
+
+    /// The fused kernels' algorithm spelled out on scalars, one `mul_add` per fused
+    /// multiply–add: the product's two chains (even and odd `k`), and Gauss–Jordan with the
+    /// first largest pivot and `v − g_r v_I` for every row.
+    fn reference_mul<const C: usize>(a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatrix<f64, R, C> {
+        SMatrix::from_fn(|r, c| {
+            let (mut even, mut odd) = (a[(r, 0)] * b[(0, c)], a[(r, 1)] * b[(1, c)]);
+            for k in (2..R).step_by(2) {
+                even = a[(r, k)].mul_add(b[(k, c)], even);
+                odd = a[(r, k + 1)].mul_add(b[(k + 1, c)], odd);
+            }
+            even + odd
+        })
+    }
+
+    fn reference_inverse(a: &MatXX) -> Option<MatXX> {
+        let (mut m, mut x) = (*a, MatXX::identity());
+        for i in 0..R {
+            let mut at = None;
+            for r in i..R {
+                if m[(r, i)].abs() > at.map_or(0.0, |q: usize| m[(q, i)].abs()) {
+                    at = Some(r);
+                }
+            }
+            let r = at?;
+            m.swap_rows(i, r);
+            x.swap_rows(i, r);
+            let p = m[(i, i)];
+            let g: [f64; R] =
+                std::array::from_fn(|q| (if q == i { p - 1.0 } else { m[(q, i)] }) / p);
+            for c in 0..2 * R {
+                let col = if c < R { &mut m } else { &mut x };
+                let c = c % R;
+                let v_i = col[(i, c)];
+                for (q, g) in g.iter().enumerate() {
+                    col[(q, c)] = (-g).mul_add(v_i, col[(q, c)]);
+                }
+            }
+        }
+        Some(x)
+    }
+
+    /// On AVX2 + FMA and on AVX-512 the kernels are the spelled-out algorithm bit for bit,
+    /// so the two instruction sets plan the same bits (module docs).
+    #[test]
+    fn fused_kernels_are_the_reference_algorithm_bit_for_bit() {
+        let fused: Vec<Isa> = isas().into_iter().filter(|&i| i != Isa::Portable).collect();
+        assert!(
+            cfg!(not(target_arch = "x86_64")) || !fused.is_empty(),
+            "an x86-64 CI machine has AVX2 and FMA"
+        );
+        let mut rng = StdRng::seed_from_u64(6);
+        for a in blocks(&mut rng) {
+            let b8 = MatXX::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let b3 = SMatrix::<f64, 8, 3>::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let b1 = SMatrix::<f64, 8, 1>::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let inv = reference_inverse(&a).expect("the test blocks are invertible");
+            for &isa in &fused {
+                assert_eq!(mul(isa, &a, &b8), reference_mul(&a, &b8), "{isa:?}");
+                assert_eq!(mul(isa, &a, &b3), reference_mul(&a, &b3), "{isa:?}");
+                assert_eq!(mul(isa, &a, &b1), reference_mul(&a, &b1), "{isa:?}");
+                assert_eq!(inverse(isa, &a), Some(inv), "{isa:?}");
             }
         }
     }

@@ -1,7 +1,8 @@
 //! Dense kernels on the small fixed-size matrices of the per-interval hot loops: LU
 //! factorization with partial pivoting (the particles' `8 × 8` Newton matrices), the inverse
 //! (the `C` blocks condensing eliminates) and products, and the portable fallback of
-//! [`crate::block8`], which does the chord iterations' blocks in 512-bit registers.
+//! [`crate::block8`], which does the chord iterations' blocks with fused multiply–adds in
+//! AVX2 or AVX-512 registers.
 //!
 //! nalgebra's versions are generic over views and dimensions, and on `8 × 8` matrices spend
 //! much of their time outside the arithmetic (about a tenth of a risk-averse tick went to

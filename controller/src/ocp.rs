@@ -192,9 +192,9 @@ pub struct Ocp {
 type Dz = DualSVec64<{ NX + NU }>;
 
 /// A chord iteration matrix `I − Δs/2 (A − B D K)`, held as its inverse: a chord iteration
-/// is then one product with it ([`block8`], in 512-bit registers where the CPU has them)
-/// instead of two triangular solves, which are chains of dependent operations. `None` when
-/// the matrix is singular.
+/// is then one product with it ([`block8`], in AVX2 or AVX-512 registers where the CPU has
+/// them) instead of two triangular solves, which are chains of dependent operations. `None`
+/// when the matrix is singular.
 type ChordInverse = Option<MatXX>;
 
 /// Largest scaled residual [1] at which a particle's interval counts as solved.

@@ -97,7 +97,7 @@ fn inverse(c: &MatXX) -> Result<MatXX, Uncondensable> {
     finite(dense::inverse(c))
 }
 
-/// [`inverse`] by [`block8`] (512-bit registers where the CPU has them).
+/// [`inverse`] by [`block8`] (AVX2 or AVX-512 registers where the CPU has them).
 fn block_inverse(isa: kernels::Isa, c: &MatXX) -> Result<MatXX, Uncondensable> {
     finite(block8::inverse(isa, c))
 }
@@ -358,7 +358,7 @@ fn particle_chain(
         let b = &qp.dynamics[d.interval(i, k)];
         let c_inv = block_inverse(isa, &b.c)?;
         ws.c_inv[d.interval(i, k)] = c_inv;
-        // in 512-bit registers where the CPU has them, else nalgebra's `*` bit for bit
+        // with fused multiply–adds where the CPU has them, else nalgebra's `*` bit for bit
         let mul = |a: &MatXX, b: &MatXX| block8::mul(isa, a, b);
         let mul_u = |a: &MatXX, b: &MatXU| block8::mul(isa, a, b);
         let p = -mul(&c_inv, &b.a);
