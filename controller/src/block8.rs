@@ -5,10 +5,10 @@
 //! On [`Isa::Avx512`] a column of eight `f64` is one 512-bit register: a product is a chain of
 //! fused multiply–adds per output column, and the inverse is Gauss–Jordan elimination with
 //! partial pivoting on the sixteen columns of `[A | I]`, a row operation being one
-//! multiply–add per column. On [`Isa::Avx2Fma`] the same operations in the same order run on
-//! plain `f64` lanes with `mul_add`, which the compiler vectorizes over the eight rows: every
-//! operation is an IEEE one with one rounding (the pivot search and the row swaps are exact),
-//! so the two give the same bits. Both round differently from [`dense`]'s nalgebra-identical
+//! multiply–add per column. On [`Isa::Avx2Fma`] the same operations in the same order run in
+//! two 256-bit registers a column (rows 0–3 and 4–7): every operation is an IEEE one with one
+//! rounding, lane by lane (the pivot search and the row swaps are exact), so the two give the
+//! same bits. Both round differently from [`dense`]'s nalgebra-identical
 //! loops (fused multiply–adds; Gauss–Jordan instead of LU and two triangular solves); the
 //! tests below hold them within a few ulps of nalgebra. [`Isa::Portable`] uses [`dense`] and
 //! keeps nalgebra's bits. A chord iteration evaluates its residual exactly, so the inverse's
