@@ -26,6 +26,22 @@ use crate::qp::condensed_ipm::Isa;
 /// Rows of every block: the state dimension.
 const R: usize = 8;
 
+/// The eight steps of Gauss–Jordan elimination on `[m | x]`, `true` if all found a pivot:
+/// instances of the calling module's const-generic `gauss_jordan_step`, so that every index
+/// is a constant.
+macro_rules! gauss_jordan {
+    ($m:expr, $x:expr) => {
+        gauss_jordan_step::<0>($m, $x)
+            && gauss_jordan_step::<1>($m, $x)
+            && gauss_jordan_step::<2>($m, $x)
+            && gauss_jordan_step::<3>($m, $x)
+            && gauss_jordan_step::<4>($m, $x)
+            && gauss_jordan_step::<5>($m, $x)
+            && gauss_jordan_step::<6>($m, $x)
+            && gauss_jordan_step::<7>($m, $x)
+    };
+}
+
 /// `A B` for an `8 × 8` `A` and an `8 × C` `B`, in 512-bit registers if `isa` is
 /// [`Isa::Avx512`] and the CPU has it, else by [`dense::mul`].
 #[inline]
@@ -143,18 +159,8 @@ mod fma {
     pub(super) fn inverse(a: &MatXX) -> Option<MatXX> {
         let mut m = a.data.0;
         let mut x = MatXX::identity().data.0;
-        let done = gauss_jordan_step::<0>(&mut m, &mut x)
-            && gauss_jordan_step::<1>(&mut m, &mut x)
-            && gauss_jordan_step::<2>(&mut m, &mut x)
-            && gauss_jordan_step::<3>(&mut m, &mut x)
-            && gauss_jordan_step::<4>(&mut m, &mut x)
-            && gauss_jordan_step::<5>(&mut m, &mut x)
-            && gauss_jordan_step::<6>(&mut m, &mut x)
-            && gauss_jordan_step::<7>(&mut m, &mut x);
-        if !done {
-            return None;
-        }
-        Some(SMatrix::from_data(ArrayStorage(x)))
+        let done = gauss_jordan!(&mut m, &mut x);
+        done.then_some(SMatrix::from_data(ArrayStorage(x)))
     }
 
     /// Step `I`: pivot on column `I` of `m`, the first row `r ≥ I` of largest magnitude, and
@@ -264,14 +270,7 @@ mod avx512 {
     pub(super) fn inverse(a: &MatXX) -> Option<MatXX> {
         let mut m = load(&a.data.0);
         let mut x = load(&MatXX::identity().data.0);
-        let done = gauss_jordan_step::<0>(&mut m, &mut x)
-            && gauss_jordan_step::<1>(&mut m, &mut x)
-            && gauss_jordan_step::<2>(&mut m, &mut x)
-            && gauss_jordan_step::<3>(&mut m, &mut x)
-            && gauss_jordan_step::<4>(&mut m, &mut x)
-            && gauss_jordan_step::<5>(&mut m, &mut x)
-            && gauss_jordan_step::<6>(&mut m, &mut x)
-            && gauss_jordan_step::<7>(&mut m, &mut x);
+        let done = gauss_jordan!(&mut m, &mut x);
         done.then(|| store(&x))
     }
 
