@@ -8,7 +8,7 @@
 //! multiply–add per column. On [`Isa::Avx2Fma`] the same operations in the same order run in
 //! two 256-bit registers a column (rows 0–3 and 4–7): every operation is an IEEE one with one
 //! rounding, lane by lane (the pivot search and the row swaps are exact), so the two give the
-//! same bits. Both round differently from [`dense`]'s nalgebra-identical
+//! same bits on finite blocks. Both round differently from [`dense`]'s nalgebra-identical
 //! loops (fused multiply–adds; Gauss–Jordan instead of LU and two triangular solves); the
 //! tests below hold them within a few ulps of nalgebra. [`Isa::Portable`] uses [`dense`] and
 //! keeps nalgebra's bits. A chord iteration evaluates its residual exactly, so the inverse's
@@ -43,7 +43,8 @@ macro_rules! gauss_jordan {
 }
 
 /// `A B` for an `8 × 8` `A` and an `8 × C` `B`, in 512-bit registers if `isa` is
-/// [`Isa::Avx512`] and the CPU has it, else by [`dense::mul`].
+/// [`Isa::Avx512`] and the CPU has it, in 256-bit ones (the same bits) for any other `isa`
+/// but [`Isa::Portable`] on a CPU with AVX2 and FMA, else by [`dense::mul`].
 #[inline]
 pub fn mul<const C: usize>(isa: Isa, a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatrix<f64, R, C> {
     #[cfg(target_arch = "x86_64")]
@@ -62,7 +63,8 @@ pub fn mul<const C: usize>(isa: Isa, a: &MatXX, b: &SMatrix<f64, R, C>) -> SMatr
 }
 
 /// `A⁻¹`, or `None` if a pivot is zero (partial pivoting: the largest magnitude in the
-/// column, the first such row on ties); on other instruction sets [`dense::inverse`].
+/// column, the first such row on ties), in registers as [`mul`]; on [`Isa::Portable`], or a
+/// CPU without AVX2 and FMA, [`dense::inverse`].
 #[inline]
 pub fn inverse(isa: Isa, a: &MatXX) -> Option<MatXX> {
     #[cfg(target_arch = "x86_64")]
