@@ -8,6 +8,7 @@ pub mod dense;
 pub mod lqr;
 pub mod ocp;
 pub mod planner;
+pub mod prediction;
 pub mod process;
 pub mod qp;
 pub mod racing_line;

@@ -19,6 +19,9 @@ use crate::rti::{Plan, Preparation, Rti};
 pub struct RiskAverse<B: QpBackend> {
     rti: Rti<B>,
     schedules: Vec<GainSchedule>,
+    /// The plans' feedback law `K(s)` (the LQR of `θ̄`), when the preparation predicts the
+    /// next tick's state by running the plan under it ([`Rti::predict_tracked`]).
+    tracking: Option<GainSchedule>,
 }
 
 /// Why the risk-averse planner could not be built.
@@ -38,7 +41,11 @@ impl<B: QpBackend> RiskAverse<B> {
                 schedules: schedules.len(),
             });
         }
-        Ok(Self { rti, schedules })
+        Ok(Self {
+            rti,
+            schedules,
+            tracking: None,
+        })
     }
 
     pub fn rti(&self) -> &Rti<B> {
@@ -48,6 +55,14 @@ impl<B: QpBackend> RiskAverse<B> {
     /// The real-time iteration, to configure it (e.g. [`Rti::set_preparation_iterations`]).
     pub fn rti_mut(&mut self) -> &mut Rti<B> {
         &mut self.rti
+    }
+
+    /// Predict the next tick's state for the preparation by running the plan in force under
+    /// the feedback law of `gains` on the nominal model ([`Rti::predict_tracked`]), or with
+    /// `None` (the default) read it off the plan's states ([`Rti::predict`]). The gains
+    /// should be the actuator's (`actuator_bridge::plan_feedback_gains`).
+    pub fn set_tracked_prediction(&mut self, gains: Option<GainSchedule>) {
+        self.tracking = gains;
     }
 
     pub fn schedules(&self) -> &[GainSchedule] {
@@ -65,7 +80,16 @@ impl<B: QpBackend> Planner for RiskAverse<B> {
     }
 
     fn prepare(&mut self, dt: Duration) -> Preparation {
-        match self.rti.predict(dt) {
+        // where the tracked simulation fails (the car leaving the model's range) the plan's
+        // own states are the better guess, and the tick measures the miss either way
+        let predicted = match &self.tracking {
+            Some(gains) => self
+                .rti
+                .predict_tracked(dt, gains)
+                .or_else(|| self.rti.predict(dt)),
+            None => self.rti.predict(dt),
+        };
+        match predicted {
             Some(x) => {
                 let _ = lqr::install(self.rti.ocp_mut(), &self.schedules, x[ix::T]);
                 *self.rti.prepare_at(&x)

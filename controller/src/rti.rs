@@ -48,6 +48,7 @@ use std::time::{Duration, Instant};
 use model::vehicle::ix;
 use model::{NU, NX};
 
+use crate::lqr::GainSchedule;
 use crate::ocp::{Iterate, Ocp};
 use crate::qp::{QpBackend, QpStatus, SetupError};
 use crate::reference::Reference;
@@ -156,6 +157,17 @@ impl Plan {
         let (a, b) = (&self.u[k], &self.u[(k + 1).min(n)]);
         std::array::from_fn(|r| a[r] * (1.0 - w) + b[r] * w)
     }
+
+    /// The nominal state at path position `s`, interpolated linearly between nodes and held
+    /// beyond the ends (the time entry too), as the actuator reads it for its feedback law.
+    pub fn state_at(&self, s: f64) -> [f64; NX] {
+        let n = self.x.len() - 1;
+        let p = ((s - self.s0) / self.ds).clamp(0.0, n as f64);
+        let k = (p.floor() as usize).min(n.saturating_sub(1));
+        let w = p - k as f64;
+        let (a, b) = (&self.x[k], &self.x[(k + 1).min(n)]);
+        std::array::from_fn(|r| a[r] * (1.0 - w) + b[r] * w)
+    }
 }
 
 /// The real-time controller: assembler, SQP, the warm-start iterate and the current plan.
@@ -197,6 +209,8 @@ pub struct Rti<B: QpBackend> {
     preparation: Preparation,
     /// When the last tick started.
     tick_start: Option<Instant>,
+    /// The state the last tick ticked on (8th entry the unwrapped `s`).
+    tick_state: Option<[f64; NX]>,
 }
 
 /// What one preparation phase did ([`Rti::prepare_at`]).
@@ -244,6 +258,7 @@ impl<B: QpBackend> Rti<B> {
             lead: 0.0,
             preparation: Preparation::default(),
             tick_start: None,
+            tick_state: None,
         })
     }
 
@@ -344,6 +359,23 @@ impl<B: QpBackend> Rti<B> {
             }
         }
         None
+    }
+
+    /// The state the car reaches `dt` after the state the last tick ticked on if it runs the
+    /// plan in force under the feedback law of `gains` and the nominal model holds
+    /// ([`crate::prediction::tracked_state`]; 8th entry the unwrapped `s`, as
+    /// [`Rti::predict`]'s); `None` without a plan or where that simulation fails.
+    pub fn predict_tracked(&self, dt: Duration, gains: &GainSchedule) -> Option<[f64; NX]> {
+        let x0 = self.tick_state.filter(|_| self.initialized)?;
+        crate::prediction::tracked_state(
+            &self.ocp,
+            &self.reference,
+            &self.plan,
+            gains,
+            &x0,
+            x0[ix::T],
+            dt.as_secs_f64(),
+        )
     }
 
     /// The preparation phase of the real-time iteration (Diehl et al. 2005): after the plan
@@ -467,6 +499,7 @@ impl<B: QpBackend> Rti<B> {
             self.plan.tick_ns = start.elapsed().as_nanos() as u64;
             return &self.plan;
         }
+        self.tick_state = Some(*state);
         let s0 = state[ix::T];
         let mut x_init = *state;
         x_init[ix::T] = 0.0;

@@ -98,6 +98,37 @@ impl FromStr for BackendKind {
     }
 }
 
+/// How the preparation predicts the state the next tick will start from
+/// ([`Rti::prepare_at`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Prediction {
+    /// The plan's nominal states, interpolated in time ([`Rti::predict`]).
+    #[default]
+    Plan,
+    /// The plan run under its feedback law on the nominal model, as the actuator runs it
+    /// ([`Rti::predict_tracked`]); for plans tracked with their feedback law, the plan's
+    /// states otherwise.
+    Tracked,
+}
+
+/// An unknown prediction name.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown prediction `{0}`: expected plan or tracked")]
+pub struct UnknownPrediction(pub String);
+
+impl FromStr for Prediction {
+    type Err = UnknownPrediction;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "plan" => Ok(Self::Plan),
+            "tracked" => Ok(Self::Tracked),
+            _ => Err(UnknownPrediction(s.to_owned())),
+        }
+    }
+}
+
 /// Seed of the samples drawn beyond Table I's ten ([`TireSets::mpc_samples`]): fixed, so
 /// that a controller with M samples is the same controller in every run, as in the paper.
 pub const SAMPLE_SEED: u64 = 0x5eed_7ab1;
@@ -134,6 +165,8 @@ pub struct ControllerSpec {
     /// Whether the plans ask the actuator to track them with their feedback law
     /// (`shared_types::plan_flags::FEEDBACK`).
     pub plan_feedback: bool,
+    /// How the preparation predicts the next tick's state.
+    pub prediction: Prediction,
     /// Wall time a tick may take ([`Rti::set_tick_budget`]); `None`: no limit, so that a
     /// tick does the same work on every machine (the lock-step experiments). The
     /// `controller` process sets one from its configuration.
@@ -239,6 +272,7 @@ impl ControllerSpec {
                 // A trial re-simulates every particle: take fewer of them.
                 spec.sqp.interpolate_backtracking = true;
                 spec.plan_feedback = true;
+                spec.prediction = Prediction::Tracked;
                 spec
             }
         }
@@ -261,6 +295,7 @@ impl ControllerSpec {
             linearize_in_preparation: true,
             qp_stop_going_backwards: false,
             plan_feedback: false,
+            prediction: Prediction::Plan,
             tick_budget: None,
         }
     }
@@ -362,5 +397,11 @@ fn build_with<B: QpBackend + 'static>(
     }
     spec.lqr.validate()?;
     let schedules = lqr::gain_schedules(&vehicle.chassis, reference, &thetas[1..], &spec.lqr)?;
-    Ok(Box::new(RiskAverse::new(rti, schedules)?))
+    let mut ra = RiskAverse::new(rti, schedules)?;
+    if spec.plan_feedback && spec.prediction == Prediction::Tracked {
+        // the law the actuator tracks the plans with (`actuator_bridge::plan_feedback_gains`)
+        let law = lqr::gain_schedule(&vehicle.chassis, reference, &thetas[0], &spec.lqr)?;
+        ra.set_tracked_prediction(Some(law));
+    }
+    Ok(Box::new(ra))
 }

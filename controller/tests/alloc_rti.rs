@@ -85,6 +85,13 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
     let settings = MpcSettings::default();
     let reference = mpc_support::reference(&settings);
     let tires = TireSets::builtin();
+    let law = controller::lqr::gain_schedule(
+        &model::VehicleConfig::builtin().chassis,
+        &reference,
+        &tires.nominal,
+        &controller::lqr::LqrSettings::default(),
+    )
+    .unwrap();
     // Two threads: the helper is started with the planner, and a handoff allocates nothing.
     for (m, ticks, threads) in [(10, 200, 1), (100, 20, 1), (10, 100, 2)] {
         let samples = tires.mpc_samples(m, 1).unwrap();
@@ -95,6 +102,8 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
         };
         let mut ra = mpc_support::risk_averse_with(&settings, thetas, sqp);
         ra.rti_mut().set_preparation_iterations(2);
+        // the shipped prediction: the plan run under its feedback law
+        ra.set_tracked_prediction(Some(law.clone()));
         let dt = std::time::Duration::from_millis(50);
         // Along the line at 20 Hz (≈ 1.5 m per tick, through turn 1 for M = 10): every tick
         // shifts the plan, and the held ticks after a failed QP must not allocate either.

@@ -400,3 +400,44 @@ fn a_tick_beyond_the_prepared_qp_tolerance_linearizes_itself() {
         "linearized at the car's s"
     );
 }
+
+/// `Rti::predict_tracked`, the plan run under its feedback law on the nominal model: none
+/// without a plan, the state ticked on at `dt = 0`, and on the racing line, where the plan's
+/// states and its dynamics agree, the plan's own prediction to a small part of the state's
+/// scales (the risk-averse MPC trusts its preparation up to 0.2 of them). A second on is
+/// beyond what it simulates.
+#[test]
+fn the_tracked_prediction_starts_at_the_tick_and_agrees_with_a_consistent_plan() {
+    use controller::lqr::{self, LqrSettings};
+    let mut ra = risk_averse(true);
+    let reference = ra.rti().reference().clone();
+    let vehicle = model::VehicleConfig::builtin().chassis;
+    let gains = lqr::gain_schedule(
+        &vehicle,
+        &reference,
+        &TireSets::builtin().nominal,
+        &LqrSettings::default(),
+    )
+    .unwrap();
+    assert_eq!(ra.rti().predict_tracked(RA_DT, &gains), None, "no plan yet");
+    let state = state_on_line(&reference, 120.0);
+    for _ in 0..8 {
+        ra.tick(&state);
+    }
+    let rti = ra.rti();
+    let at0 = rti.predict_tracked(Duration::ZERO, &gains).unwrap();
+    assert_eq!(at0, state);
+    let scale = controller::ocp::Scaling::default().x;
+    let tracked = rti.predict_tracked(RA_DT, &gains).unwrap();
+    let planned = rti.predict(RA_DT).unwrap();
+    let miss = (0..ix::T)
+        .map(|r| ((tracked[r] - planned[r]) / scale[r]).abs())
+        .fold(0.0, f64::max);
+    println!("tracked {tracked:?}\nplanned {planned:?}\nscaled difference {miss:.2e}");
+    assert!(miss < 0.05, "scaled difference {miss:.2e}");
+    // one period on at racing speed: 1–2 m along the path
+    let ds = tracked[ix::T] - state[ix::T];
+    assert!(ds > 0.5 && ds < 3.0, "{ds}");
+    assert!((tracked[ix::T] - planned[ix::T]).abs() < 0.05);
+    assert_eq!(rti.predict_tracked(Duration::from_secs(2), &gains), None);
+}

@@ -65,7 +65,8 @@ impl TickBudgetArg {
 }
 
 /// `--sqp-iterations`, `--prepare-iterations`, `--prediction-tolerance`,
-/// `--linearize-in-tick`, `--prepared-qp-tolerance`: how a controller spends its SQP
+/// `--linearize-in-tick`, `--prepared-qp-tolerance`, `--qp-stop-going-backwards`,
+/// `--prediction`: how a controller spends its SQP
 /// iterations between the tick and the preparation after it (`controller::rti`,
 /// "Preparation and feedback").
 #[derive(Clone, Copy, Debug, Default, clap::Args)]
@@ -97,6 +98,12 @@ pub struct IterationArgs {
     /// backwards").
     #[arg(long)]
     pub qp_stop_going_backwards: bool,
+    /// How the preparation predicts the state of the next tick: `tracked`, the plan run under
+    /// its feedback law on the nominal model, or `plan`, read off the plan's own states
+    /// (default: the controller's, `tracked` for the risk-averse MPC, whose plans the
+    /// actuator tracks with that law; docs/mpc.md, "Predicting the next tick").
+    #[arg(long, value_name = "plan|tracked")]
+    pub prediction: Option<controller::spec::Prediction>,
 }
 
 impl IterationArgs {
@@ -118,6 +125,9 @@ impl IterationArgs {
         }
         if self.qp_stop_going_backwards {
             spec.qp_stop_going_backwards = true;
+        }
+        if let Some(p) = self.prediction {
+            spec.prediction = p;
         }
         if let Some(t) = self.prepared_qp_tolerance {
             spec.prepared_qp_tolerance = tolerance(
