@@ -15,6 +15,6 @@ pub use controller::spec as controllers;
 pub use controller::spec::{BackendKind, ControllerKind, ControllerSpec};
 pub use faults::{FaultPlan, FaultReport};
 pub use runner::{
-    ComputeDelay, Outcome, Percentiles, RunError, RunResult, RunSpec, StageStats, TickStats,
-    TraceSample, World, run, run_with_faults,
+    ComputeDelay, ErrorPercentiles, Outcome, Percentiles, RunError, RunResult, RunSpec, StageStats,
+    TickStats, TraceSample, World, run, run_with_faults,
 };

@@ -162,6 +162,31 @@ impl Percentiles {
     }
 }
 
+/// Percentiles of the ticks' prediction errors (`controller::rti::Plan::prediction_error`:
+/// the largest of the state's misses, each over its scale), over the ticks that had one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ErrorPercentiles {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl ErrorPercentiles {
+    /// From the samples (sorted in place).
+    pub fn of(samples: &mut [f64]) -> Self {
+        samples.sort_unstable_by(f64::total_cmp);
+        let at = |p: f64| {
+            let i = ((samples.len().max(1) - 1) as f64 * p).round() as usize;
+            samples.get(i).copied().unwrap_or(0.0)
+        };
+        Self {
+            p50: at(0.5),
+            p99: at(0.99),
+            max: samples.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
 /// Where a tick's time goes.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StageStats {
@@ -196,6 +221,10 @@ pub struct TickStats {
     pub p99_ms: f64,
     pub max_ms: f64,
     pub stages: StageStats,
+    /// How far the car was from where the preparation before each tick predicted it.
+    pub prediction_error: ErrorPercentiles,
+    /// Ticks that solved the QP their preparation linearized (`Plan::prepared_qp`).
+    pub prepared_qp: u64,
 }
 
 /// What a run measured.
@@ -383,6 +412,8 @@ pub fn run_with_faults(
         Vec::with_capacity(16_384),
     );
     let mut prep_ns: Vec<u64> = Vec::with_capacity(16_384);
+    let mut prediction_errors: Vec<f64> = Vec::with_capacity(16_384);
+    let mut prepared_qp = 0;
     let mut sqp_iterations = 0u64;
     let mut fresh = 0;
     let mut over_budget = 0;
@@ -479,6 +510,8 @@ pub fn run_with_faults(
             qp_iters.push(plan.qp_iterations);
             sqp_iterations += u64::from(plan.sqp_iterations);
             over_budget += u64::from(plan.over_budget);
+            prediction_errors.extend(plan.prediction_error);
+            prepared_qp += u64::from(plan.prepared_qp);
             if plan.status.is_fresh() {
                 fresh += 1;
             } else {
@@ -608,6 +641,8 @@ pub fn run_with_faults(
             qp_iterations_max: qp_iters.iter().copied().max().unwrap_or(0),
             sqp_iterations_mean: sqp_iterations as f64 / qp_iters.len().max(1) as f64,
         },
+        prediction_error: ErrorPercentiles::of(&mut prediction_errors),
+        prepared_qp,
     };
     result.trace = trace;
     faults.report.fault_end_s = faults.fault_end_s();

@@ -31,6 +31,12 @@ pub struct ShadowTimes {
     pub fresh: u64,
     /// Ticks that reached the planner's tick budget (`Plan::over_budget`).
     pub over_budget: u64,
+    /// Each tick's prediction error, where it had one (`Plan::prediction_error`). The
+    /// shadow's plans do not drive the car, so these measure how far the driver's car
+    /// strays from the shadow's plans, not a predictor.
+    pub prediction_errors: Vec<f64>,
+    /// Ticks that solved the QP their preparation linearized (`Plan::prepared_qp`).
+    pub prepared_qp: u64,
 }
 
 /// A planner that drives with `driver` and runs `shadow` on every `every`-th state.
@@ -67,6 +73,8 @@ impl Shadow {
             states: Vec::with_capacity(capacity),
             fresh: 0,
             over_budget: 0,
+            prediction_errors: Vec::with_capacity(capacity),
+            prepared_qp: 0,
         };
         Self {
             driver,
@@ -103,6 +111,8 @@ impl Planner for Shadow {
             t.states.push(*state);
             t.fresh += u64::from(p.status.is_fresh());
             t.over_budget += u64::from(p.over_budget);
+            t.prediction_errors.extend(p.prediction_error);
+            t.prepared_qp += u64::from(p.prepared_qp);
             // the shadow's plan goes nowhere, so it prepares its next tick at once
             let prep = self.shadow.prepare(self.period);
             self.times.prepare_ns.push(prep.ns);

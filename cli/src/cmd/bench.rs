@@ -4,7 +4,8 @@ use anyhow::Context;
 use closed_loop::experiment::Lab;
 use closed_loop::shadow::Shadow;
 use closed_loop::{
-    BackendKind, ControllerKind, ControllerSpec, Percentiles, RunSpec, controllers, run,
+    BackendKind, ControllerKind, ControllerSpec, ErrorPercentiles, Percentiles, RunSpec,
+    controllers, run,
 };
 use model::scenario::Scenario;
 use serde::Serialize;
@@ -130,6 +131,11 @@ pub struct Report {
     /// SQP iterations per tick, mean (fewer than `iterations_per_tick` where a tick
     /// converged, failed or stopped after a short step).
     pub sqp_iterations_mean: f64,
+    /// How far the car was from where each tick's preparation predicted it (in shadow mode
+    /// the driver's car against the shadow's plans), and the ticks that solved the QP their
+    /// preparation linearized.
+    pub prediction_error: ErrorPercentiles,
+    pub prepared_qp_ticks: u64,
 }
 
 /// Run the benchmark and return its report.
@@ -191,6 +197,8 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         qp_iterations_mean: t.stages.qp_iterations_mean,
         qp_iterations_max: t.stages.qp_iterations_max,
         sqp_iterations_mean: t.stages.sqp_iterations_mean,
+        prediction_error: t.prediction_error,
+        prepared_qp_ticks: t.prepared_qp,
     })
 }
 
@@ -265,6 +273,8 @@ fn shadow(
         qp_iterations_max: iters.iter().copied().max().unwrap_or(0),
         sqp_iterations_mean: t.sqp_iterations.iter().map(|&i| f64::from(i)).sum::<f64>()
             / t.sqp_iterations.len().max(1) as f64,
+        prediction_error: ErrorPercentiles::of(&mut t.prediction_errors.clone()),
+        prepared_qp_ticks: t.prepared_qp,
     })
 }
 
@@ -358,6 +368,20 @@ fn print_side_by_side(args: &Args, reports: &[Report]) {
         row("fresh ticks", &|r| format!(
             "{} of {}",
             r.fresh_ticks, r.ticks
+        ))
+    );
+    println!(
+        "{}",
+        row("on the prepared QP", &|r| format!(
+            "{} of {}",
+            r.prepared_qp_ticks, r.ticks
+        ))
+    );
+    println!(
+        "{}",
+        row("prediction error", &|r| format!(
+            "{:.3} / {:.3} / {:.3}",
+            r.prediction_error.p50, r.prediction_error.p99, r.prediction_error.max
         ))
     );
 }
@@ -501,6 +525,14 @@ pub fn run_cmd(args: Args) -> anyhow::Result<()> {
     println!(
         "QP iterations per QP (each tick's last): mean {:.1}, max {}; SQP iterations per tick: mean {:.2}",
         r.qp_iterations_mean, r.qp_iterations_max, r.sqp_iterations_mean
+    );
+    println!(
+        "prediction error (scaled) p50 / p99 / max: {:.3} / {:.3} / {:.3}; {} of {} ticks on the prepared QP",
+        r.prediction_error.p50,
+        r.prediction_error.p99,
+        r.prediction_error.max,
+        r.prepared_qp_ticks,
+        r.ticks
     );
     if let Some(ms) = r.tick_budget_ms {
         println!(
