@@ -34,10 +34,6 @@ fn dry_stretch(prediction: Prediction) -> RunResult {
 
 #[test]
 fn in_the_dry_the_tracked_plan_predicts_where_the_car_goes() {
-    assert_eq!(
-        ControllerSpec::new(ControllerKind::RiskAverse).prediction,
-        Prediction::Tracked
-    );
     let tracked = dry_stretch(Prediction::Tracked).ticks;
     let states = dry_stretch(Prediction::Plan).ticks;
     println!(

@@ -165,7 +165,8 @@ pub struct ControllerSpec {
     /// Whether the plans ask the actuator to track them with their feedback law
     /// (`shared_types::plan_flags::FEEDBACK`).
     pub plan_feedback: bool,
-    /// How the preparation predicts the next tick's state.
+    /// How the preparation predicts the next tick's state: [`Prediction::Plan`] for every
+    /// controller; `Tracked` lost wet runs (docs/mpc.md, "Predicting the next tick").
     pub prediction: Prediction,
     /// Wall time a tick may take ([`Rti::set_tick_budget`]); `None`: no limit, so that a
     /// tick does the same work on every machine (the lock-step experiments). The
@@ -272,7 +273,6 @@ impl ControllerSpec {
                 // A trial re-simulates every particle: take fewer of them.
                 spec.sqp.interpolate_backtracking = true;
                 spec.plan_feedback = true;
-                spec.prediction = Prediction::Tracked;
                 spec
             }
         }

@@ -98,10 +98,10 @@ pub struct IterationArgs {
     /// backwards").
     #[arg(long)]
     pub qp_stop_going_backwards: bool,
-    /// How the preparation predicts the state of the next tick: `tracked`, the plan run under
-    /// its feedback law on the nominal model, or `plan`, read off the plan's own states
-    /// (default: the controller's, `tracked` for the risk-averse MPC, whose plans the
-    /// actuator tracks with that law; docs/mpc.md, "Predicting the next tick").
+    /// How the preparation predicts the state of the next tick: `plan`, read off the plan's
+    /// own states (the default), or `tracked`, the plan run under its feedback law on the
+    /// nominal model (for the risk-averse MPC, whose plans the actuator tracks with that law;
+    /// docs/mpc.md, "Predicting the next tick").
     #[arg(long, value_name = "plan|tracked")]
     pub prediction: Option<controller::spec::Prediction>,
 }
