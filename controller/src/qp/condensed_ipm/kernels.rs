@@ -594,9 +594,60 @@ mod avx512 {
     };
 
     use super::{
-        Fused512 as Fused, MR_WIDE, NR_WIDE, Range, Staircase, Tile, cholesky_impl, gemm_nt_impl,
+        Fused512 as Fused, MR_WIDE, NR_WIDE, Range, Staircase, Tile, axpy_impl, axpys_impl,
+        cholesky_impl, cholesky_solve_impl, dot_impl, dots_impl, gemm_nt_impl, gemv_impl,
         gram_lower_impl,
     };
+
+    // The vector kernels keep eight partial sums a column, one 512-bit register: compiled
+    // for AVX-512 they round as under AVX2, in the same order, so they give the same bits.
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn cholesky_solve(l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
+        cholesky_solve_impl::<Fused>(l, ld, n, inv, x);
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn gemv(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
+        gemv_impl::<Fused>(h, ld, n, x, y);
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
+        dot_impl::<Fused>(a, b)
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn axpy(k: f64, x: &[f64], y: &mut [f64]) {
+        axpy_impl::<Fused>(k, x, y);
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn staircase_dots(
+        a: &[f64],
+        lda: usize,
+        shape: Staircase,
+        full: usize,
+        x: &[f64],
+        out: &mut [f64],
+    ) {
+        dots_impl::<Fused>(a, lda, shape, full, x, out);
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn staircase_axpy(
+        a: &[f64],
+        lda: usize,
+        shape: Staircase,
+        full: usize,
+        coef: &[f64],
+        coef2: &[f64],
+        y: &mut [f64],
+        y2: &mut [f64],
+    ) {
+        axpys_impl::<Fused>(a, lda, shape, full, coef, coef2, y, y2);
+    }
 
     /// [`super::tile`] with `MR_WIDE × NR_WIDE` outputs in sixteen 512-bit accumulators: the
     /// same roundings (`w_r·a` rounded, then fused multiply–adds in the order of `r`), so the
@@ -797,9 +848,14 @@ pub fn invert_diagonal_blocks(l: &[f64], ld: usize, n: usize, inv: &mut [f64]) {
 pub fn cholesky_solve(isa: Isa, l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma | Isa::Avx512 => {
-            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma => {
+            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::cholesky_solve(l, ld, n, inv, x) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::cholesky_solve(l, ld, n, inv, x) }
         }
         _ => cholesky_solve_impl::<Unfused>(l, ld, n, inv, x),
     }
@@ -847,9 +903,14 @@ fn cholesky_solve_impl<F: Madd>(l: &[f64], ld: usize, n: usize, inv: &[f64], x: 
 pub fn gemv(isa: Isa, h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma | Isa::Avx512 => {
-            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma => {
+            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::gemv(h, ld, n, x, y) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::gemv(h, ld, n, x, y) }
         }
         _ => gemv_impl::<Unfused>(h, ld, n, x, y),
     }
@@ -1087,9 +1148,14 @@ pub fn staircase_dots(
 ) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma | Isa::Avx512 => {
-            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma => {
+            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::staircase_dots(a, lda, shape, full, x, out) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::staircase_dots(a, lda, shape, full, x, out) }
         }
         _ => dots_impl::<Unfused>(a, lda, shape, full, x, out),
     }
@@ -1110,9 +1176,14 @@ pub fn staircase_axpy(
 ) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma | Isa::Avx512 => {
-            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma => {
+            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::staircase_axpy(a, lda, shape, full, coef, coef2, y, y2) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::staircase_axpy(a, lda, shape, full, coef, coef2, y, y2) }
         }
         _ => axpys_impl::<Unfused>(a, lda, shape, full, coef, coef2, y, y2),
     }
@@ -1122,9 +1193,14 @@ pub fn staircase_axpy(
 pub fn dot(isa: Isa, a: &[f64], b: &[f64]) -> f64 {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma | Isa::Avx512 => {
-            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma => {
+            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::dot(a, b) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::dot(a, b) }
         }
         _ => dot_impl::<Unfused>(a, b),
     }
@@ -1134,9 +1210,14 @@ pub fn dot(isa: Isa, a: &[f64], b: &[f64]) -> f64 {
 pub fn axpy(isa: Isa, k: f64, x: &[f64], y: &mut [f64]) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2Fma | Isa::Avx512 => {
-            // SAFETY: both are only constructed after detecting AVX2 and FMA.
+        Isa::Avx2Fma => {
+            // SAFETY: `Isa::Avx2Fma` is only constructed after detecting AVX2 and FMA.
             unsafe { avx2::axpy(k, x, y) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Isa::Avx512` is only constructed after detecting AVX-512F, AVX2, FMA.
+            unsafe { avx512::axpy(k, x, y) }
         }
         _ => axpy_impl::<Unfused>(k, x, y),
     }
@@ -1375,6 +1456,81 @@ mod tests {
         }
     }
 
+    /// The plans must not depend on whether the CPU has AVX-512 beyond AVX2 in the vector
+    /// kernels: the 512-bit builds of the row passes, dots, axpys, `gemv` and the Cholesky
+    /// solve give the 256-bit builds' bits, remainders of every length included.
+    #[test]
+    fn vector_kernels_give_the_same_bits_with_avx512() {
+        if !Isa::Avx512.available() {
+            println!("no AVX-512 on this CPU: nothing to compare");
+            return;
+        }
+        let (wide, narrow) = (Isa::Avx512, Isa::Avx2Fma);
+        let mut s = 4;
+        for (per_step, rows_per_step, steps, tail, full) in
+            [(3, 8, 32, 1, 264), (5, 3, 7, 3, 22), (4, 9, 5, 2, 47)]
+        {
+            let shape = Staircase {
+                per_step,
+                rows_per_step,
+                steps,
+                tail,
+            };
+            let ld = round_up(full, MR);
+            let a: Vec<f64> = (0..ld * shape.cols()).map(|_| lcg(&mut s)).collect();
+            let x: Vec<f64> = (0..ld).map(|_| lcg(&mut s)).collect();
+            let k1: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s)).collect();
+            let k2: Vec<f64> = (0..shape.cols()).map(|_| lcg(&mut s)).collect();
+            let dots = |isa| {
+                let mut out = vec![0.0; shape.cols()];
+                staircase_dots(isa, &a, ld, shape, full, &x, &mut out);
+                out
+            };
+            assert_eq!(dots(wide), dots(narrow));
+            let axpys = |isa| {
+                let (mut y, mut y2) = (x.clone(), x.clone());
+                staircase_axpy(isa, &a, ld, shape, full, &k1, &k2, &mut y, &mut y2);
+                (y, y2)
+            };
+            assert_eq!(axpys(wide), axpys(narrow));
+        }
+        for n in [1, 7, 8, 9, 31, 96, 97, 100] {
+            let a: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+            let b: Vec<f64> = (0..n).map(|_| lcg(&mut s)).collect();
+            assert_eq!(dot(wide, &a, &b).to_bits(), dot(narrow, &a, &b).to_bits());
+            let axpyd = |isa| {
+                let mut y = b.clone();
+                axpy(isa, 0.37, &a, &mut y);
+                y
+            };
+            assert_eq!(axpyd(wide), axpyd(narrow));
+            let ld = round_up(n, MR);
+            let h: Vec<f64> = (0..ld * n).map(|_| lcg(&mut s)).collect();
+            let mv = |isa| {
+                let mut y = vec![0.0; n];
+                gemv(isa, &h, ld, n, &a, &mut y);
+                y
+            };
+            assert_eq!(mv(wide), mv(narrow));
+            let mut k = vec![0.0; ld * ld];
+            for i in 0..n {
+                for j in 0..n {
+                    let v: f64 = (0..n).map(|r| h[i + r * ld] * h[j + r * ld]).sum();
+                    k[i + j * ld] = v + if i == j { 1.0 } else { 0.0 };
+                }
+            }
+            cholesky_in_place(narrow, &mut k, ld, n).unwrap();
+            let mut inv = vec![0.0; 16 * n.div_ceil(4)];
+            invert_diagonal_blocks(&k, ld, n, &mut inv);
+            let solve = |isa| {
+                let mut y = b.clone();
+                cholesky_solve(isa, &k, ld, n, &inv, &mut y);
+                y
+            };
+            assert_eq!(solve(wide), solve(narrow), "n = {n}");
+        }
+    }
+
     #[test]
     fn cholesky_solves_spd_systems_and_rejects_indefinite() {
         let mut s = 3;
@@ -1480,6 +1636,60 @@ mod bench {
     /// Throughput of the Gram kernel on the M = 100, N = 32 shape, and on the M = 10 and chain
     /// shapes, of the Cholesky factor and the row passes (`cargo test --release -p controller
     /// --lib gram_throughput -- --ignored --nocapture`; read against `fma_peak`).
+    /// The row passes over the CVaR rows at M = 10 and M = 100 (`Gᵀx` and `G v`, as
+    /// `staircase_dots` and `staircase_axpy` with two outputs), alternating the instruction
+    /// sets round by round so that the machine's drift hits each alike (`cargo test --release
+    /// -p controller --lib row_pass_throughput -- --ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn row_pass_throughput() {
+        let isas: Vec<Isa> = [Isa::Avx2Fma, Isa::Avx512]
+            .into_iter()
+            .filter(|i| i.available())
+            .collect();
+        for (label, per_step, tail) in [("M = 10", 11, 10), ("M = 100", 101, 100)] {
+            let shape = Staircase {
+                per_step,
+                rows_per_step: 3,
+                steps: 32,
+                tail,
+            };
+            let full = 97;
+            let ld = round_up(full, MR);
+            let a: Vec<f64> = (0..ld * shape.cols())
+                .map(|i| (i % 13) as f64 * 0.1)
+                .collect();
+            let x = vec![0.5; ld];
+            let k = vec![0.25; shape.cols()];
+            let (mut out, mut y, mut y2) = (vec![0.0; shape.cols()], vec![0.0; ld], vec![0.0; ld]);
+            let reps = 2000;
+            let mut best = vec![(f64::INFINITY, f64::INFINITY); isas.len()];
+            for _round in 0..5 {
+                for (i, &isa) in isas.iter().enumerate() {
+                    let t = std::time::Instant::now();
+                    for _ in 0..reps {
+                        staircase_dots(isa, &a, ld, shape, full, &x, &mut out);
+                    }
+                    let dots = t.elapsed().as_secs_f64() / reps as f64;
+                    let t = std::time::Instant::now();
+                    for _ in 0..reps {
+                        staircase_axpy(isa, &a, ld, shape, full, &k, &k, &mut y, &mut y2);
+                    }
+                    let axpys = t.elapsed().as_secs_f64() / reps as f64;
+                    best[i] = (best[i].0.min(dots), best[i].1.min(axpys));
+                }
+            }
+            for (isa, (dots, axpys)) in isas.iter().zip(&best) {
+                println!(
+                    "{label}, {isa:?}: dots {:.1} µs, two axpys {:.1} µs (best of 5 rounds)",
+                    dots * 1e6,
+                    axpys * 1e6
+                );
+            }
+            assert!(out.iter().chain(&y).all(|v| v.is_finite()));
+        }
+    }
+
     #[test]
     #[ignore]
     fn gram_throughput() {
