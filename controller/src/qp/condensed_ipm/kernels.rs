@@ -108,6 +108,15 @@ trait Madd {
     {
         tile::<Self, WEIGHTED, MR_WIDE, NR_WIDE>(a, lda, ai, b, ldb, bi, w, r0, r1)
     }
+
+    /// [`dot4`]; [`Fused512`] writes it out in 512-bit registers.
+    #[inline(always)]
+    fn dot4(a: &[f64], lda: usize, c: usize, len: usize, x: &[f64]) -> [f64; 4]
+    where
+        Self: Sized,
+    {
+        dot4::<Self>(a, lda, c, len, x)
+    }
 }
 
 /// `a·b + c` with two roundings: fast everywhere.
@@ -158,6 +167,12 @@ impl Madd for Fused512 {
         // SAFETY: `Fused512` is only used by the `avx512` kernels, which run only after
         // AVX-512F was detected.
         unsafe { avx512::wide_tile::<WEIGHTED>(a, lda, ai, b, ldb, bi, w, r0, r1) }
+    }
+
+    #[inline(always)]
+    fn dot4(a: &[f64], lda: usize, c: usize, len: usize, x: &[f64]) -> [f64; 4] {
+        // SAFETY: as for `wide_tile`.
+        unsafe { avx512::dot4(a, lda, c, len, x) }
     }
 }
 
@@ -589,7 +604,9 @@ mod avx2 {
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     use std::arch::x86_64::{
-        __m512d, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_mul_pd, _mm512_set1_pd,
+        __m512d, _mm_add_pd, _mm_cvtsd_f64, _mm_unpackhi_pd, _mm_unpacklo_pd, _mm256_add_pd,
+        _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm512_castpd512_pd256,
+        _mm512_extractf64x4_pd, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_mul_pd, _mm512_set1_pd,
         _mm512_setzero_pd, _mm512_storeu_pd,
     };
 
@@ -703,6 +720,37 @@ mod avx512 {
             }
         }
         t
+    }
+
+    /// [`super::dot4`] with each column's eight partial sums in one register, reduced as
+    /// there, `((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))`, then the remainder added
+    /// one product at a time: the same bits.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn dot4(a: &[f64], lda: usize, c: usize, len: usize, x: &[f64]) -> [f64; 4] {
+        let cols: [&[f64]; 4] = std::array::from_fn(|j| &a[(c + j) * lda..(c + j) * lda + len]);
+        let x = &x[..len];
+        let chunks = len / 8;
+        let mut acc = [_mm512_setzero_pd(); 4];
+        for q in 0..chunks {
+            // SAFETY: `8q + 8 ≤ len`, the length of `x` and of every column.
+            unsafe {
+                let xv = _mm512_loadu_pd(x.as_ptr().add(8 * q));
+                for (acc, col) in acc.iter_mut().zip(&cols) {
+                    *acc = _mm512_fmadd_pd(_mm512_loadu_pd(col.as_ptr().add(8 * q)), xv, *acc);
+                }
+            }
+        }
+        std::array::from_fn(|j| {
+            let s = acc[j];
+            let t = _mm256_add_pd(_mm512_castpd512_pd256(s), _mm512_extractf64x4_pd::<1>(s));
+            let (lo, hi) = (_mm256_castpd256_pd128(t), _mm256_extractf128_pd::<1>(t));
+            let u = _mm_add_pd(_mm_unpacklo_pd(lo, hi), _mm_unpackhi_pd(lo, hi));
+            let mut t = _mm_cvtsd_f64(u) + _mm_cvtsd_f64(_mm_unpackhi_pd(u, u));
+            for i in 8 * chunks..len {
+                t += cols[j][i] * x[i];
+            }
+            t
+        })
     }
 
     #[target_feature(enable = "avx512f,avx2,fma")]
@@ -887,7 +935,7 @@ fn cholesky_solve_impl<F: Madd>(l: &[f64], ld: usize, n: usize, inv: &[f64], x: 
         let mut v = [0.0; 4];
         v[..m].copy_from_slice(&x[j0..j1]);
         if j1 < n {
-            let d = dot4::<F>(&l[j1..], ld, j0, n - j1, &x[j1..n]);
+            let d = F::dot4(&l[j1..], ld, j0, n - j1, &x[j1..n]);
             for k in 0..4 {
                 v[k] -= d[k];
             }
@@ -1080,7 +1128,7 @@ fn dots_impl<F: Madd>(
     for (c0, count, len) in groups {
         let mut c = c0;
         while c + 4 <= c0 + count {
-            out[c..c + 4].copy_from_slice(&dot4::<F>(a, lda, c, len, x));
+            out[c..c + 4].copy_from_slice(&F::dot4(a, lda, c, len, x));
             c += 4;
         }
         for c in c..c0 + count {
@@ -1664,7 +1712,7 @@ mod bench {
             let (mut out, mut y, mut y2) = (vec![0.0; shape.cols()], vec![0.0; ld], vec![0.0; ld]);
             let reps = 2000;
             let mut best = vec![(f64::INFINITY, f64::INFINITY); isas.len()];
-            for _round in 0..5 {
+            for _round in 0..20 {
                 for (i, &isa) in isas.iter().enumerate() {
                     let t = std::time::Instant::now();
                     for _ in 0..reps {
@@ -1681,7 +1729,7 @@ mod bench {
             }
             for (isa, (dots, axpys)) in isas.iter().zip(&best) {
                 println!(
-                    "{label}, {isa:?}: dots {:.1} µs, two axpys {:.1} µs (best of 5 rounds)",
+                    "{label}, {isa:?}: dots {:.1} µs, two axpys {:.1} µs (best of 20 rounds)",
                     dots * 1e6,
                     axpys * 1e6
                 );
