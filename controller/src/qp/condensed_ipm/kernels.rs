@@ -510,6 +510,63 @@ fn gram_lower_cols(
     }
 }
 
+/// The vector kernels' entry points (`cholesky_solve`, `gemv`, `dot`, `axpy`,
+/// `staircase_dots`, `staircase_axpy`) compiled for the target features `$features`, each the
+/// generic kernel with the module's `Fused` multiply–add. The kernels keep eight partial sums a
+/// column, one 512-bit register or two 256-bit ones, so every build rounds in the same order
+/// and gives the same bits.
+#[cfg(target_arch = "x86_64")]
+macro_rules! vector_kernels {
+    ($features:literal) => {
+        #[target_feature(enable = $features)]
+        pub(super) fn cholesky_solve(l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
+            cholesky_solve_impl::<Fused>(l, ld, n, inv, x);
+        }
+
+        #[target_feature(enable = $features)]
+        pub(super) fn gemv(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
+            gemv_impl::<Fused>(h, ld, n, x, y);
+        }
+
+        #[target_feature(enable = $features)]
+        pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
+            dot_impl::<Fused>(a, b)
+        }
+
+        #[target_feature(enable = $features)]
+        pub(super) fn axpy(k: f64, x: &[f64], y: &mut [f64]) {
+            axpy_impl::<Fused>(k, x, y);
+        }
+
+        #[target_feature(enable = $features)]
+        pub(super) fn staircase_dots(
+            a: &[f64],
+            lda: usize,
+            shape: Staircase,
+            full: usize,
+            x: &[f64],
+            out: &mut [f64],
+        ) {
+            dots_impl::<Fused>(a, lda, shape, full, x, out);
+        }
+
+        #[target_feature(enable = $features)]
+        #[allow(clippy::too_many_arguments)]
+        pub(super) fn staircase_axpy(
+            a: &[f64],
+            lda: usize,
+            shape: Staircase,
+            full: usize,
+            coef: &[f64],
+            coef2: &[f64],
+            y: &mut [f64],
+            y2: &mut [f64],
+        ) {
+            axpys_impl::<Fused>(a, lda, shape, full, coef, coef2, y, y2);
+        }
+    };
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{
@@ -517,55 +574,11 @@ mod avx2 {
         dot_impl, dots_impl, gemm_nt_impl, gemv_impl, gram_lower_impl,
     };
 
+    vector_kernels!("avx2,fma");
+
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn cholesky_in_place(k: &mut [f64], ld: usize, n: usize) -> Result<(), usize> {
         cholesky_impl::<Fused, MR, NR>(k, ld, n)
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn cholesky_solve(l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
-        cholesky_solve_impl::<Fused>(l, ld, n, inv, x);
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn gemv(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
-        gemv_impl::<Fused>(h, ld, n, x, y);
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
-        dot_impl::<Fused>(a, b)
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn axpy(k: f64, x: &[f64], y: &mut [f64]) {
-        axpy_impl::<Fused>(k, x, y);
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn staircase_dots(
-        a: &[f64],
-        lda: usize,
-        shape: Staircase,
-        full: usize,
-        x: &[f64],
-        out: &mut [f64],
-    ) {
-        dots_impl::<Fused>(a, lda, shape, full, x, out);
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn staircase_axpy(
-        a: &[f64],
-        lda: usize,
-        shape: Staircase,
-        full: usize,
-        coef: &[f64],
-        coef2: &[f64],
-        y: &mut [f64],
-        y2: &mut [f64],
-    ) {
-        axpys_impl::<Fused>(a, lda, shape, full, coef, coef2, y, y2);
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -616,55 +629,7 @@ mod avx512 {
         gram_lower_impl,
     };
 
-    // The vector kernels keep eight partial sums a column, one 512-bit register: compiled
-    // for AVX-512 they round as under AVX2, in the same order, so they give the same bits.
-
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn cholesky_solve(l: &[f64], ld: usize, n: usize, inv: &[f64], x: &mut [f64]) {
-        cholesky_solve_impl::<Fused>(l, ld, n, inv, x);
-    }
-
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn gemv(h: &[f64], ld: usize, n: usize, x: &[f64], y: &mut [f64]) {
-        gemv_impl::<Fused>(h, ld, n, x, y);
-    }
-
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
-        dot_impl::<Fused>(a, b)
-    }
-
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn axpy(k: f64, x: &[f64], y: &mut [f64]) {
-        axpy_impl::<Fused>(k, x, y);
-    }
-
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn staircase_dots(
-        a: &[f64],
-        lda: usize,
-        shape: Staircase,
-        full: usize,
-        x: &[f64],
-        out: &mut [f64],
-    ) {
-        dots_impl::<Fused>(a, lda, shape, full, x, out);
-    }
-
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn staircase_axpy(
-        a: &[f64],
-        lda: usize,
-        shape: Staircase,
-        full: usize,
-        coef: &[f64],
-        coef2: &[f64],
-        y: &mut [f64],
-        y2: &mut [f64],
-    ) {
-        axpys_impl::<Fused>(a, lda, shape, full, coef, coef2, y, y2);
-    }
+    vector_kernels!("avx512f,avx2,fma");
 
     /// [`super::tile`] with `MR_WIDE × NR_WIDE` outputs in sixteen 512-bit accumulators: the
     /// same roundings (`w_r·a` rounded, then fused multiply–adds in the order of `r`), so the
