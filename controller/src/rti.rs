@@ -150,22 +150,22 @@ impl Plan {
     /// The control at path position `s`, interpolated linearly between nodes and held
     /// beyond the ends.
     pub fn control_at(&self, s: f64) -> [f64; NU] {
-        let n = self.u.len() - 1;
-        let p = ((s - self.s0) / self.ds).clamp(0.0, n as f64);
-        let k = (p.floor() as usize).min(n.saturating_sub(1));
-        let w = p - k as f64;
-        let (a, b) = (&self.u[k], &self.u[(k + 1).min(n)]);
-        std::array::from_fn(|r| a[r] * (1.0 - w) + b[r] * w)
+        self.row_at(&self.u, s)
     }
 
     /// The nominal state at path position `s`, interpolated linearly between nodes and held
     /// beyond the ends (the time entry too), as the actuator reads it for its feedback law.
     pub fn state_at(&self, s: f64) -> [f64; NX] {
-        let n = self.x.len() - 1;
+        self.row_at(&self.x, s)
+    }
+
+    /// The node values `rows` (one per node from `s0`, `ds` apart) at path position `s`.
+    fn row_at<const D: usize>(&self, rows: &[[f64; D]], s: f64) -> [f64; D] {
+        let n = rows.len() - 1;
         let p = ((s - self.s0) / self.ds).clamp(0.0, n as f64);
         let k = (p.floor() as usize).min(n.saturating_sub(1));
         let w = p - k as f64;
-        let (a, b) = (&self.x[k], &self.x[(k + 1).min(n)]);
+        let (a, b) = (&rows[k], &rows[(k + 1).min(n)]);
         std::array::from_fn(|r| a[r] * (1.0 - w) + b[r] * w)
     }
 }
