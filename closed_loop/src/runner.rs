@@ -175,10 +175,7 @@ impl ErrorPercentiles {
     /// From the samples (sorted in place).
     pub fn of(samples: &mut [f64]) -> Self {
         samples.sort_unstable_by(f64::total_cmp);
-        let at = |p: f64| {
-            let i = ((samples.len().max(1) - 1) as f64 * p).round() as usize;
-            samples.get(i).copied().unwrap_or(0.0)
-        };
+        let at = |p: f64| percentile(samples, p).unwrap_or(0.0);
         Self {
             p50: at(0.5),
             p99: at(0.99),
@@ -304,11 +301,13 @@ impl World {
 }
 
 fn percentile_ms(sorted: &[u64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i] as f64 * 1e-6
+    percentile(sorted, p).map_or(0.0, |ns| ns as f64 * 1e-6)
+}
+
+/// The sample nearest the fraction `p` of the way through `sorted`; `None` if it is empty.
+fn percentile<T: Copy>(sorted: &[T], p: f64) -> Option<T> {
+    let last = sorted.len().checked_sub(1)?;
+    Some(sorted[(last as f64 * p).round() as usize])
 }
 
 /// Run one closed loop with `planner` until the laps are done or the car is lost.
