@@ -102,8 +102,11 @@ fn risk_averse_tick_allocates_nothing_for_m_10_and_100_on_one_or_two_threads() {
         };
         let mut ra = mpc_support::risk_averse_with(&settings, thetas, sqp);
         ra.rti_mut().set_preparation_iterations(2);
-        // the shipped prediction: the plan run under its feedback law
-        ra.set_tracked_prediction(Some(law.clone()));
+        // the default prediction, the plan's states, and on the two-thread run the tracked
+        // one (a setting: the plan run under its feedback law)
+        if threads == 2 {
+            ra.set_tracked_prediction(Some(law.clone()));
+        }
         let dt = std::time::Duration::from_millis(50);
         // Along the line at 20 Hz (≈ 1.5 m per tick, through turn 1 for M = 10): every tick
         // shifts the plan, and the held ticks after a failed QP must not allocate either.
