@@ -98,6 +98,17 @@ fn bad_bench_arguments_are_clear_errors() {
         !ok && err.contains("--repeat takes no --samples-sweep"),
         "{err}"
     );
+    for extra in [
+        &["--shadow"][..],
+        &["--repeat", "2"],
+        &["--backend", "condensed-ipm,clarabel"],
+    ] {
+        let (ok, err) = ramp_bench(&[&["--tick-log", "/tmp/never-written.csv"], extra].concat());
+        assert!(
+            !ok && err.contains("--tick-log writes the ticks of one closed-loop run"),
+            "{extra:?}: {err}"
+        );
+    }
 }
 
 /// `--repeat` runs the same lap again: the same ticks and QP iterations every time, one
@@ -151,4 +162,71 @@ fn both_backends_run_side_by_side_on_the_same_states() {
     }
     let ticks = field(&reports[0], "ticks").as_u64().unwrap();
     assert!((400..800).contains(&ticks), "{ticks} shadow ticks at 20 Hz");
+}
+
+/// `--tick-log` writes one row per tick of the run it reports: as many rows as ticks, the
+/// same fresh and prepared ticks, the same slowest tick and largest prediction error, and
+/// each tick at least as long as its QP. The risk-averse MPC with two samples, so that the
+/// preparation's columns are exercised at little cost.
+#[test]
+fn the_tick_log_holds_every_tick_of_the_report() {
+    let path = std::env::temp_dir().join(format!("ramp-tick-log-{}.csv", std::process::id()));
+    let arg = path.to_str().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ramp"))
+        .args([
+            "bench",
+            "--controller",
+            "risk-averse",
+            "--samples",
+            "2",
+            "--json",
+        ])
+        .args(["--tick-log", arg])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header.join(","), ramp::cmd::bench::TICK_LOG_COLUMNS);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|row| row.len() == header.len()));
+    assert_eq!(rows.len() as u64, r["ticks"].as_u64().unwrap());
+    let num = |row: &Vec<&str>, name: &str| row[col(name)].parse::<f64>().unwrap();
+    let count = |name: &str, pred: &dyn Fn(&str) -> bool| {
+        rows.iter().filter(|row| pred(row[col(name)])).count() as u64
+    };
+    let fresh = count("status", &|s| s == "Converged" || s == "Updated");
+    assert_eq!(fresh, r["fresh_ticks"].as_u64().unwrap());
+    let prepared = count("prepared_qp", &|s| s == "true");
+    assert_eq!(prepared, r["prepared_qp_ticks"].as_u64().unwrap());
+    assert!(prepared > 0, "no tick solved a prepared QP");
+    let slowest = rows
+        .iter()
+        .map(|row| num(row, "tick_ms"))
+        .fold(0.0, f64::max);
+    let reported = r["tick"]["max_ms"].as_f64().unwrap();
+    assert!(
+        (slowest - reported).abs() < 1e-9,
+        "{slowest} against {reported}"
+    );
+    let worst_miss = rows
+        .iter()
+        .filter(|row| !row[col("prediction_error")].is_empty())
+        .map(|row| num(row, "prediction_error"))
+        .fold(0.0, f64::max);
+    let reported = r["prediction_error"]["max"].as_f64().unwrap();
+    assert!(
+        (worst_miss - reported).abs() < 1e-12,
+        "{worst_miss} against {reported}"
+    );
+    for row in &rows {
+        assert!(num(row, "tick_ms") >= num(row, "qp_solve_ms"), "{row:?}");
+    }
+    let times: Vec<f64> = rows.iter().map(|row| num(row, "time_s")).collect();
+    assert!(times.windows(2).all(|w| w[1] > w[0]), "ticks out of order");
+    assert!(rows.iter().any(|row| num(row, "prepare_ms") > 0.0));
 }

@@ -16,5 +16,5 @@ pub use controller::spec::{BackendKind, ControllerKind, ControllerSpec};
 pub use faults::{FaultPlan, FaultReport};
 pub use runner::{
     ComputeDelay, ErrorPercentiles, Outcome, Percentiles, RunError, RunResult, RunSpec, StageStats,
-    TickStats, TraceSample, World, run, run_with_faults,
+    TickRecord, TickStats, TraceSample, World, run, run_with_faults,
 };

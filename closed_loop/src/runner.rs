@@ -65,6 +65,9 @@ pub struct RunSpec {
     /// Faults to inject (default: none, the normal path). With any fault the controller
     /// ticks as the controller process does: only on a new state flagged `Valid`.
     pub faults: FaultPlan,
+    /// Keep a [`TickRecord`] of every controller tick in [`RunResult::tick_log`] (default:
+    /// off; the statistics in [`RunResult::ticks`] are kept either way).
+    pub record_ticks: bool,
 }
 
 impl RunSpec {
@@ -85,6 +88,7 @@ impl RunSpec {
             trace_every_ms: 10,
             prime_iterations: 100,
             faults: FaultPlan::none(),
+            record_ticks: false,
         }
     }
 }
@@ -224,6 +228,35 @@ pub struct TickStats {
     pub prepared_qp: u64,
 }
 
+/// One controller tick of a run ([`RunSpec::record_ticks`]): its time by stage, and what it
+/// did. The stages are those of its last SQP iteration, as in [`StageStats`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickRecord {
+    /// Simulated time of the tick \[s\].
+    pub time_s: f64,
+    /// The unwrapped path position `s` of the state it ticked on \[m\].
+    pub s_m: f64,
+    /// Wall time of the tick and of its stages \[ns\].
+    pub tick_ns: u64,
+    pub linearize_ns: u64,
+    pub qp_solve_ns: u64,
+    pub line_search_ns: u64,
+    /// The preparation phase after it \[ns\] (0 where none ran).
+    pub prepare_ns: u64,
+    pub status: PlanStatus,
+    pub qp_status: QpStatus,
+    pub sqp_iterations: u32,
+    pub qp_iterations: u32,
+    /// Whether it solved the QP its preparation linearized (`Plan::prepared_qp`).
+    pub prepared_qp: bool,
+    /// How far the car was from the preparation's prediction (scaled; `None`: not prepared).
+    pub prediction_error: Option<f64>,
+    /// Step length of its last SQP iteration (0: no step).
+    pub alpha: f64,
+    /// Particles the accepted iterate lost.
+    pub particles_lost: u32,
+}
+
 /// What a run measured.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RunResult {
@@ -242,6 +275,9 @@ pub struct RunResult {
     pub fallback_s: f64,
     #[serde(skip)]
     pub trace: Vec<TraceSample>,
+    /// Every controller tick, in order, when [`RunSpec::record_ticks`] (else empty).
+    #[serde(skip)]
+    pub tick_log: Vec<TickRecord>,
 }
 
 /// Why a run could not start.
@@ -411,6 +447,8 @@ pub fn run_with_faults(
         Vec::with_capacity(16_384),
     );
     let mut prep_ns: Vec<u64> = Vec::with_capacity(16_384);
+    let mut tick_log: Vec<TickRecord> =
+        Vec::with_capacity(if spec.record_ticks { 16_384 } else { 0 });
     let mut prediction_errors: Vec<f64> = Vec::with_capacity(16_384);
     let mut prepared_qp = 0;
     let mut sqp_iterations = 0u64;
@@ -434,6 +472,7 @@ pub fn run_with_faults(
         stale_s: 0.0,
         fallback_s: 0.0,
         trace: Vec::new(),
+        tick_log: Vec::new(),
     };
     // Crossings of the start line: the first ends the out-lap, each later one a flying lap.
     let mut extremes = Extremes::new();
@@ -498,9 +537,29 @@ pub fn run_with_faults(
             }
         }
         if due {
-            let plan = planner.tick(&state.to_array());
+            let ticked = state.to_array();
+            let plan = planner.tick(&ticked);
             if plan.status == PlanStatus::HeldInvalidState {
                 faults.report.planner_held_invalid += 1;
+            }
+            if spec.record_ticks {
+                tick_log.push(TickRecord {
+                    time_s: now as f64 * 1e-9,
+                    s_m: ticked[ix::T],
+                    tick_ns: plan.tick_ns,
+                    linearize_ns: plan.times.linearize_ns,
+                    qp_solve_ns: plan.times.solve_ns,
+                    line_search_ns: plan.times.line_search_ns,
+                    prepare_ns: 0,
+                    status: plan.status,
+                    qp_status: plan.qp_status,
+                    sqp_iterations: plan.sqp_iterations,
+                    qp_iterations: plan.qp_iterations,
+                    prepared_qp: plan.prepared_qp,
+                    prediction_error: plan.prediction_error,
+                    alpha: plan.alpha,
+                    particles_lost: plan.particles_lost,
+                });
             }
             tick_ns.push(plan.tick_ns);
             lin_ns.push(plan.times.linearize_ns);
@@ -540,7 +599,11 @@ pub fn run_with_faults(
             }
             // between ticks: prepare the next one at the state this plan predicts for it
             let period = std::time::Duration::from_nanos(spec.controller_period_ns);
-            prep_ns.push(planner.prepare(period).ns);
+            let ns = planner.prepare(period).ns;
+            prep_ns.push(ns);
+            if let Some(last) = tick_log.last_mut() {
+                last.prepare_ns = ns;
+            }
         }
         actuator.step(now, have_state.then_some(&state), &mut cmd);
         match cmd.mode() {
@@ -644,6 +707,7 @@ pub fn run_with_faults(
         prepared_qp,
     };
     result.trace = trace;
+    result.tick_log = tick_log;
     faults.report.fault_end_s = faults.fault_end_s();
     faults.report.final_speed_mps = plant.state().v;
     Ok((result, faults.report))

@@ -5,7 +5,7 @@ use closed_loop::experiment::Lab;
 use closed_loop::shadow::Shadow;
 use closed_loop::{
     BackendKind, ControllerKind, ControllerSpec, ErrorPercentiles, Percentiles, RunSpec,
-    controllers, run,
+    TickRecord, controllers, run,
 };
 use model::scenario::Scenario;
 use serde::Serialize;
@@ -58,6 +58,12 @@ pub struct Args {
     /// line (8 numbers), to replay them offline (`cargo bench -p controller --bench ra_tick`).
     #[arg(long)]
     pub dump_states: Option<std::path::PathBuf>,
+    /// Closed loop, one run: write every tick to this CSV file, one tick a row (simulated
+    /// time, `s`, the tick's and its stages' wall times, the preparation after it, status,
+    /// iterations, whether it solved the prepared QP, the prediction error, the step length
+    /// and the particles lost): where the tail of the latency comes from.
+    #[arg(long)]
+    pub tick_log: Option<std::path::PathBuf>,
     /// Directory for the sweep's table, JSON and plot.
     #[arg(long, default_value = "out")]
     pub out: std::path::PathBuf,
@@ -87,6 +93,7 @@ impl Args {
             shadow: true,
             samples_sweep: Vec::new(),
             dump_states: None,
+            tick_log: None,
             controller: self.controller.clone(),
             scenario: self.scenario.clone(),
             out: self.out.clone(),
@@ -166,8 +173,13 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
     if args.shadow {
         return shadow(args, &lab, &spec, planner, scenario, rate);
     }
-    let run_spec = RunSpec::new(scenario, args.laps, rate);
+    let mut run_spec = RunSpec::new(scenario, args.laps, rate);
+    run_spec.record_ticks = args.tick_log.is_some();
     let result = run(world, &run_spec, planner.as_mut()).context("running the closed loop")?;
+    if let Some(path) = &args.tick_log {
+        write_tick_log(path, &result.tick_log)
+            .with_context(|| format!("writing the tick log {}", path.display()))?;
+    }
     let t = result.ticks;
     Ok(Report {
         controller: kind.to_string(),
@@ -200,6 +212,43 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         prediction_error: t.prediction_error,
         prepared_qp_ticks: t.prepared_qp,
     })
+}
+
+/// The columns of `--tick-log`, in order.
+pub const TICK_LOG_COLUMNS: &str = "time_s,s_m,tick_ms,linearize_ms,qp_solve_ms,line_search_ms,\
+prepare_ms,status,qp_status,sqp_iterations,qp_iterations,prepared_qp,prediction_error,alpha,\
+particles_lost";
+
+/// `ticks` as CSV (`TICK_LOG_COLUMNS`): times in ms to the nanosecond, the simulated time to
+/// the plant's millisecond step; a tick that was not prepared has an empty prediction error.
+fn write_tick_log(path: &std::path::Path, ticks: &[TickRecord]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(f, "{TICK_LOG_COLUMNS}")?;
+    let ms = |ns: u64| ns as f64 * 1e-6;
+    for t in ticks {
+        let error = t.prediction_error.map_or(String::new(), |e| e.to_string());
+        writeln!(
+            f,
+            "{:.3},{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:?},{:?},{},{},{},{},{},{}",
+            t.time_s,
+            t.s_m,
+            ms(t.tick_ns),
+            ms(t.linearize_ns),
+            ms(t.qp_solve_ns),
+            ms(t.line_search_ns),
+            ms(t.prepare_ns),
+            t.status,
+            t.qp_status,
+            t.sqp_iterations,
+            t.qp_iterations,
+            t.prepared_qp,
+            error,
+            t.alpha,
+            t.particles_lost
+        )?;
+    }
+    f.flush()
 }
 
 /// The driver's rate in shadow mode [Hz] (the paper's nominal MPC).
@@ -479,6 +528,15 @@ fn write_sweep(args: &Args, reports: &[Report]) -> anyhow::Result<()> {
 }
 
 pub fn run_cmd(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.tick_log.is_none()
+            || (args.repeat == 1
+                && args.backend.len() == 1
+                && args.samples_sweep.is_empty()
+                && !args.shadow),
+        "--tick-log writes the ticks of one closed-loop run: not with --shadow, \
+         --samples-sweep, two backends or --repeat"
+    );
     if let Some(cpu) = args.core {
         anyhow::ensure!(
             args.threads == 1,

@@ -367,6 +367,7 @@ mod tests {
             stale_s: 0.0,
             fallback_s: 0.0,
             trace: Vec::new(),
+            tick_log: Vec::new(),
         }
     }
 
