@@ -65,9 +65,6 @@ pub struct RunSpec {
     /// Faults to inject (default: none, the normal path). With any fault the controller
     /// ticks as the controller process does: only on a new state flagged `Valid`.
     pub faults: FaultPlan,
-    /// Keep a [`TickRecord`] of every controller tick in [`RunResult::tick_log`] (default:
-    /// off; the statistics in [`RunResult::ticks`] are kept either way).
-    pub record_ticks: bool,
 }
 
 impl RunSpec {
@@ -88,7 +85,6 @@ impl RunSpec {
             trace_every_ms: 10,
             prime_iterations: 100,
             faults: FaultPlan::none(),
-            record_ticks: false,
         }
     }
 }
@@ -228,7 +224,7 @@ pub struct TickStats {
     pub prepared_qp: u64,
 }
 
-/// One controller tick of a run ([`RunSpec::record_ticks`]): its time by stage, and what it
+/// One controller tick of a run ([`RunResult::tick_log`]): its time by stage, and what it
 /// did. The stages are those of its last SQP iteration, as in [`StageStats`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickRecord {
@@ -255,6 +251,54 @@ pub struct TickRecord {
     pub alpha: f64,
     /// Particles the accepted iterate lost.
     pub particles_lost: u32,
+    /// Whether it reached the controller's tick budget (`Plan::over_budget`).
+    pub over_budget: bool,
+}
+
+impl TickStats {
+    /// The statistics of the ticks `log`, and `skipped_busy` ticks that did not run.
+    fn of(log: &[TickRecord], skipped_busy: u64) -> Self {
+        let ns = |f: fn(&TickRecord) -> u64| log.iter().map(f).collect::<Vec<u64>>();
+        let count = |f: fn(&TickRecord) -> bool| log.iter().filter(|t| f(t)).count() as u64;
+        let held = |f: fn(QpStatus) -> bool| {
+            log.iter()
+                .filter(|t| !t.status.is_fresh() && f(t.qp_status))
+                .count() as u64
+        };
+        let ticks = log.len().max(1) as f64;
+        let tick = Percentiles::of(&mut ns(|t| t.tick_ns));
+        let mut errors: Vec<f64> = log.iter().filter_map(|t| t.prediction_error).collect();
+        Self {
+            ticks: log.len() as u64,
+            fresh: count(|t| t.status.is_fresh()),
+            qp_infeasible: held(|s| s == QpStatus::PrimalInfeasible),
+            qp_limit: held(|s| matches!(s, QpStatus::MaxIterations | QpStatus::MaxTime)),
+            qp_other: held(|s| {
+                !matches!(
+                    s,
+                    QpStatus::PrimalInfeasible | QpStatus::MaxIterations | QpStatus::MaxTime
+                )
+            }),
+            skipped_busy,
+            over_budget: count(|t| t.over_budget),
+            p50_ms: tick.p50_ms,
+            p99_ms: tick.p99_ms,
+            max_ms: tick.max_ms,
+            stages: StageStats {
+                linearize: Percentiles::of(&mut ns(|t| t.linearize_ns)),
+                qp_solve: Percentiles::of(&mut ns(|t| t.qp_solve_ns)),
+                line_search: Percentiles::of(&mut ns(|t| t.line_search_ns)),
+                prepare: Percentiles::of(&mut ns(|t| t.prepare_ns)),
+                qp_iterations_mean: log.iter().map(|t| f64::from(t.qp_iterations)).sum::<f64>()
+                    / ticks,
+                qp_iterations_max: log.iter().map(|t| t.qp_iterations).max().unwrap_or(0),
+                sqp_iterations_mean: log.iter().map(|t| f64::from(t.sqp_iterations)).sum::<f64>()
+                    / ticks,
+            },
+            prediction_error: ErrorPercentiles::of(&mut errors),
+            prepared_qp: count(|t| t.prepared_qp),
+        }
+    }
 }
 
 /// What a run measured.
@@ -275,7 +319,7 @@ pub struct RunResult {
     pub fallback_s: f64,
     #[serde(skip)]
     pub trace: Vec<TraceSample>,
-    /// Every controller tick, in order, when [`RunSpec::record_ticks`] (else empty).
+    /// Every controller tick, in order: what [`RunResult::ticks`] sums up.
     #[serde(skip)]
     pub tick_log: Vec<TickRecord>,
 }
@@ -439,22 +483,7 @@ pub fn run_with_faults(
     let mut pending: Option<(u64, shared_types::Plan)> = None;
     let mut plan_seq = 0;
     let mut cmd = ActuatorCommand::default();
-    let mut tick_ns: Vec<u64> = Vec::with_capacity(16_384);
-    let (mut lin_ns, mut qp_ns, mut ls_ns, mut qp_iters) = (
-        Vec::with_capacity(16_384),
-        Vec::with_capacity(16_384),
-        Vec::with_capacity(16_384),
-        Vec::with_capacity(16_384),
-    );
-    let mut prep_ns: Vec<u64> = Vec::with_capacity(16_384);
-    let mut tick_log: Vec<TickRecord> =
-        Vec::with_capacity(if spec.record_ticks { 16_384 } else { 0 });
-    let mut prediction_errors: Vec<f64> = Vec::with_capacity(16_384);
-    let mut prepared_qp = 0;
-    let mut sqp_iterations = 0u64;
-    let mut fresh = 0;
-    let mut over_budget = 0;
-    let (mut qp_infeasible, mut qp_limit, mut qp_other) = (0, 0, 0);
+    let mut tick_log: Vec<TickRecord> = Vec::with_capacity(16_384);
     let capacity = if spec.trace_every_ms > 0 {
         (spec.max_time_s * 1000.0 / spec.trace_every_ms as f64) as usize + 1
     } else {
@@ -542,43 +571,24 @@ pub fn run_with_faults(
             if plan.status == PlanStatus::HeldInvalidState {
                 faults.report.planner_held_invalid += 1;
             }
-            if spec.record_ticks {
-                tick_log.push(TickRecord {
-                    time_s: now as f64 * 1e-9,
-                    s_m: ticked[ix::T],
-                    tick_ns: plan.tick_ns,
-                    linearize_ns: plan.times.linearize_ns,
-                    qp_solve_ns: plan.times.solve_ns,
-                    line_search_ns: plan.times.line_search_ns,
-                    prepare_ns: 0,
-                    status: plan.status,
-                    qp_status: plan.qp_status,
-                    sqp_iterations: plan.sqp_iterations,
-                    qp_iterations: plan.qp_iterations,
-                    prepared_qp: plan.prepared_qp,
-                    prediction_error: plan.prediction_error,
-                    alpha: plan.alpha,
-                    particles_lost: plan.particles_lost,
-                });
-            }
-            tick_ns.push(plan.tick_ns);
-            lin_ns.push(plan.times.linearize_ns);
-            qp_ns.push(plan.times.solve_ns);
-            ls_ns.push(plan.times.line_search_ns);
-            qp_iters.push(plan.qp_iterations);
-            sqp_iterations += u64::from(plan.sqp_iterations);
-            over_budget += u64::from(plan.over_budget);
-            prediction_errors.extend(plan.prediction_error);
-            prepared_qp += u64::from(plan.prepared_qp);
-            if plan.status.is_fresh() {
-                fresh += 1;
-            } else {
-                match plan.qp_status {
-                    QpStatus::PrimalInfeasible => qp_infeasible += 1,
-                    QpStatus::MaxIterations | QpStatus::MaxTime => qp_limit += 1,
-                    _ => qp_other += 1,
-                }
-            }
+            tick_log.push(TickRecord {
+                time_s: now as f64 * 1e-9,
+                s_m: ticked[ix::T],
+                tick_ns: plan.tick_ns,
+                linearize_ns: plan.times.linearize_ns,
+                qp_solve_ns: plan.times.solve_ns,
+                line_search_ns: plan.times.line_search_ns,
+                prepare_ns: 0,
+                status: plan.status,
+                qp_status: plan.qp_status,
+                sqp_iterations: plan.sqp_iterations,
+                qp_iterations: plan.qp_iterations,
+                prepared_qp: plan.prepared_qp,
+                prediction_error: plan.prediction_error,
+                alpha: plan.alpha,
+                particles_lost: plan.particles_lost,
+                over_budget: plan.over_budget,
+            });
             plan_seq += 1;
             let delay = match spec.compute_delay {
                 ComputeDelay::Fixed(d) => d,
@@ -600,7 +610,6 @@ pub fn run_with_faults(
             // between ticks: prepare the next one at the state this plan predicts for it
             let period = std::time::Duration::from_nanos(spec.controller_period_ns);
             let ns = planner.prepare(period).ns;
-            prep_ns.push(ns);
             if let Some(last) = tick_log.last_mut() {
                 last.prepare_ns = ns;
             }
@@ -681,31 +690,7 @@ pub fn run_with_faults(
     result.top_speed_mps = extremes.top_speed_mps;
     result.min_margin_m = extremes.min_margin_m;
     result.max_abs_beta_rad = extremes.max_abs_beta_rad;
-    tick_ns.sort_unstable();
-    result.ticks = TickStats {
-        ticks: tick_ns.len() as u64,
-        fresh,
-        qp_infeasible,
-        qp_limit,
-        qp_other,
-        skipped_busy,
-        over_budget,
-        p50_ms: percentile_ms(&tick_ns, 0.5),
-        p99_ms: percentile_ms(&tick_ns, 0.99),
-        max_ms: tick_ns.last().map_or(0.0, |v| *v as f64 * 1e-6),
-        stages: StageStats {
-            linearize: Percentiles::of(&mut lin_ns),
-            qp_solve: Percentiles::of(&mut qp_ns),
-            line_search: Percentiles::of(&mut ls_ns),
-            prepare: Percentiles::of(&mut prep_ns),
-            qp_iterations_mean: qp_iters.iter().map(|&v| v as f64).sum::<f64>()
-                / qp_iters.len().max(1) as f64,
-            qp_iterations_max: qp_iters.iter().copied().max().unwrap_or(0),
-            sqp_iterations_mean: sqp_iterations as f64 / qp_iters.len().max(1) as f64,
-        },
-        prediction_error: ErrorPercentiles::of(&mut prediction_errors),
-        prepared_qp,
-    };
+    result.ticks = TickStats::of(&tick_log, skipped_busy);
     result.trace = trace;
     result.tick_log = tick_log;
     faults.report.fault_end_s = faults.fault_end_s();

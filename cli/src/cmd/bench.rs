@@ -173,8 +173,7 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
     if args.shadow {
         return shadow(args, &lab, &spec, planner, scenario, rate);
     }
-    let mut run_spec = RunSpec::new(scenario, args.laps, rate);
-    run_spec.record_ticks = args.tick_log.is_some();
+    let run_spec = RunSpec::new(scenario, args.laps, rate);
     let result = run(world, &run_spec, planner.as_mut()).context("running the closed loop")?;
     if let Some(path) = &args.tick_log {
         write_tick_log(path, &result.tick_log)
