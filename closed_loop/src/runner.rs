@@ -11,7 +11,7 @@ use actuator_bridge::{Actuator, ActuatorSettings, StopPath};
 use controller::planner::Planner;
 use controller::qp::QpStatus;
 use controller::reference::Reference;
-use controller::rti::PlanStatus;
+use controller::rti::{Plan, PlanStatus};
 use controller::wire;
 use estimator_bridge::{Estimator, EstimatorSettings};
 use model::scenario::Scenario;
@@ -255,9 +255,34 @@ pub struct TickRecord {
     pub over_budget: bool,
 }
 
+impl TickRecord {
+    /// The record of a tick at simulated time `time_s` on a state at `s_m` that returned
+    /// `plan`; its preparation is filled in when it has run.
+    pub fn of(plan: &Plan, time_s: f64, s_m: f64) -> Self {
+        Self {
+            time_s,
+            s_m,
+            tick_ns: plan.tick_ns,
+            linearize_ns: plan.times.linearize_ns,
+            qp_solve_ns: plan.times.solve_ns,
+            line_search_ns: plan.times.line_search_ns,
+            prepare_ns: 0,
+            status: plan.status,
+            qp_status: plan.qp_status,
+            sqp_iterations: plan.sqp_iterations,
+            qp_iterations: plan.qp_iterations,
+            prepared_qp: plan.prepared_qp,
+            prediction_error: plan.prediction_error,
+            alpha: plan.alpha,
+            particles_lost: plan.particles_lost,
+            over_budget: plan.over_budget,
+        }
+    }
+}
+
 impl TickStats {
     /// The statistics of the ticks `log`, and `skipped_busy` ticks that did not run.
-    fn of(log: &[TickRecord], skipped_busy: u64) -> Self {
+    pub fn of(log: &[TickRecord], skipped_busy: u64) -> Self {
         let ns = |f: fn(&TickRecord) -> u64| log.iter().map(f).collect::<Vec<u64>>();
         let count = |f: fn(&TickRecord) -> bool| log.iter().filter(|t| f(t)).count() as u64;
         let held = |f: fn(QpStatus) -> bool| {
@@ -268,17 +293,16 @@ impl TickStats {
         let ticks = log.len().max(1) as f64;
         let tick = Percentiles::of(&mut ns(|t| t.tick_ns));
         let mut errors: Vec<f64> = log.iter().filter_map(|t| t.prediction_error).collect();
+        let fresh = count(|t| t.status.is_fresh());
+        let qp_infeasible = held(|s| s == QpStatus::PrimalInfeasible);
+        let qp_limit = held(|s| matches!(s, QpStatus::MaxIterations | QpStatus::MaxTime));
         Self {
             ticks: log.len() as u64,
-            fresh: count(|t| t.status.is_fresh()),
-            qp_infeasible: held(|s| s == QpStatus::PrimalInfeasible),
-            qp_limit: held(|s| matches!(s, QpStatus::MaxIterations | QpStatus::MaxTime)),
-            qp_other: held(|s| {
-                !matches!(
-                    s,
-                    QpStatus::PrimalInfeasible | QpStatus::MaxIterations | QpStatus::MaxTime
-                )
-            }),
+            fresh,
+            qp_infeasible,
+            qp_limit,
+            // every other held tick
+            qp_other: log.len() as u64 - fresh - qp_infeasible - qp_limit,
             skipped_busy,
             over_budget: count(|t| t.over_budget),
             p50_ms: tick.p50_ms,
@@ -571,24 +595,7 @@ pub fn run_with_faults(
             if plan.status == PlanStatus::HeldInvalidState {
                 faults.report.planner_held_invalid += 1;
             }
-            tick_log.push(TickRecord {
-                time_s: now as f64 * 1e-9,
-                s_m: ticked[ix::T],
-                tick_ns: plan.tick_ns,
-                linearize_ns: plan.times.linearize_ns,
-                qp_solve_ns: plan.times.solve_ns,
-                line_search_ns: plan.times.line_search_ns,
-                prepare_ns: 0,
-                status: plan.status,
-                qp_status: plan.qp_status,
-                sqp_iterations: plan.sqp_iterations,
-                qp_iterations: plan.qp_iterations,
-                prepared_qp: plan.prepared_qp,
-                prediction_error: plan.prediction_error,
-                alpha: plan.alpha,
-                particles_lost: plan.particles_lost,
-                over_budget: plan.over_budget,
-            });
+            tick_log.push(TickRecord::of(plan, now as f64 * 1e-9, ticked[ix::T]));
             plan_seq += 1;
             let delay = match spec.compute_delay {
                 ComputeDelay::Fixed(d) => d,

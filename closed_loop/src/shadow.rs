@@ -10,33 +10,21 @@ use std::time::Duration;
 use controller::planner::Planner;
 use controller::rti::{Plan, Preparation};
 use model::NX;
+use model::vehicle::ix;
 
-/// Per-tick timings of the shadow planner.
+use crate::runner::TickRecord;
+
+/// What the shadow planner did, tick by tick.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ShadowTimes {
-    /// Whole tick \[ns\].
-    pub tick_ns: Vec<u64>,
-    pub linearize_ns: Vec<u64>,
-    pub solve_ns: Vec<u64>,
-    pub line_search_ns: Vec<u64>,
-    pub qp_iterations: Vec<u32>,
-    /// SQP iterations of each tick.
-    pub sqp_iterations: Vec<u32>,
-    /// The preparation phase after each tick \[ns\] (0 where none ran).
-    pub prepare_ns: Vec<u64>,
+    /// Each of its ticks (as [`crate::RunResult::tick_log`]; the simulated time is the
+    /// shadow's ticks so far times its period). Its prediction errors measure how far the
+    /// driver's car strays from the shadow's plans, not a predictor: the shadow's plans do not
+    /// drive the car.
+    pub ticks: Vec<TickRecord>,
     /// The states the shadow planner ticked on (to replay them offline, e.g. in
     /// `controller/benches/ra_tick.rs`).
     pub states: Vec<[f64; NX]>,
-    /// Ticks whose plan was fresh (not held after a failed QP or an invalid state).
-    pub fresh: u64,
-    /// Ticks that reached the planner's tick budget (`Plan::over_budget`).
-    pub over_budget: u64,
-    /// Each tick's prediction error, where it had one (`Plan::prediction_error`). The
-    /// shadow's plans do not drive the car, so these measure how far the driver's car
-    /// strays from the shadow's plans, not a predictor.
-    pub prediction_errors: Vec<f64>,
-    /// Ticks that solved the QP their preparation linearized (`Plan::prepared_qp`).
-    pub prepared_qp: u64,
 }
 
 /// A planner that drives with `driver` and runs `shadow` on every `every`-th state.
@@ -63,18 +51,8 @@ impl Shadow {
         capacity: usize,
     ) -> Self {
         let times = ShadowTimes {
-            tick_ns: Vec::with_capacity(capacity),
-            linearize_ns: Vec::with_capacity(capacity),
-            solve_ns: Vec::with_capacity(capacity),
-            line_search_ns: Vec::with_capacity(capacity),
-            qp_iterations: Vec::with_capacity(capacity),
-            sqp_iterations: Vec::with_capacity(capacity),
-            prepare_ns: Vec::with_capacity(capacity),
+            ticks: Vec::with_capacity(capacity),
             states: Vec::with_capacity(capacity),
-            fresh: 0,
-            over_budget: 0,
-            prediction_errors: Vec::with_capacity(capacity),
-            prepared_qp: 0,
         };
         Self {
             driver,
@@ -100,22 +78,16 @@ impl Shadow {
 impl Planner for Shadow {
     fn tick(&mut self, state: &[f64; NX]) -> &Plan {
         if self.count.is_multiple_of(self.every) {
-            let p = self.shadow.tick(state);
             let t = &mut self.times;
-            t.tick_ns.push(p.tick_ns);
-            t.linearize_ns.push(p.times.linearize_ns);
-            t.solve_ns.push(p.times.solve_ns);
-            t.line_search_ns.push(p.times.line_search_ns);
-            t.qp_iterations.push(p.qp_iterations);
-            t.sqp_iterations.push(p.sqp_iterations);
+            let time_s = t.ticks.len() as f64 * self.period.as_secs_f64();
+            let p = self.shadow.tick(state);
+            t.ticks.push(TickRecord::of(p, time_s, state[ix::T]));
             t.states.push(*state);
-            t.fresh += u64::from(p.status.is_fresh());
-            t.over_budget += u64::from(p.over_budget);
-            t.prediction_errors.extend(p.prediction_error);
-            t.prepared_qp += u64::from(p.prepared_qp);
             // the shadow's plan goes nowhere, so it prepares its next tick at once
             let prep = self.shadow.prepare(self.period);
-            self.times.prepare_ns.push(prep.ns);
+            if let Some(last) = t.ticks.last_mut() {
+                last.prepare_ns = prep.ns;
+            }
         }
         self.count = self.count.wrapping_add(1);
         self.driver.tick(state)

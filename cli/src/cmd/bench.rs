@@ -4,8 +4,8 @@ use anyhow::Context;
 use closed_loop::experiment::Lab;
 use closed_loop::shadow::Shadow;
 use closed_loop::{
-    BackendKind, ControllerKind, ControllerSpec, ErrorPercentiles, Percentiles, RunSpec,
-    TickRecord, controllers, run,
+    BackendKind, ControllerKind, ControllerSpec, ErrorPercentiles, Percentiles, RunResult, RunSpec,
+    TickRecord, TickStats, controllers, run,
 };
 use model::scenario::Scenario;
 use serde::Serialize;
@@ -145,6 +145,55 @@ pub struct Report {
     pub prepared_qp_ticks: u64,
 }
 
+impl Report {
+    /// The report of a run of `args` with `spec` (the planner's kind, backend name and
+    /// sample count in `planner`) that ended as `result`, whose measured ticks are `ticks`:
+    /// the run's own, or in `shadow` mode the shadow planner's.
+    fn new(
+        args: &Args,
+        spec: &ControllerSpec,
+        planner: (ControllerKind, String, usize),
+        shadow: bool,
+        result: &RunResult,
+        ticks: &TickStats,
+        rate_hz: f64,
+    ) -> Self {
+        let (kind, backend, samples) = planner;
+        let t = ticks;
+        Report {
+            controller: kind.to_string(),
+            backend,
+            shadow,
+            samples,
+            threads: spec.sqp.threads,
+            iterations_per_tick: spec.iterations_per_tick,
+            preparation_iterations: spec.preparation_iterations,
+            horizon: spec.mpc.horizon,
+            rate_hz,
+            scenario: args.scenario.clone(),
+            outcome: result.outcome.label().to_owned(),
+            ticks: t.ticks,
+            fresh_ticks: t.fresh,
+            tick_budget_ms: args.tick_budget.ms,
+            over_budget_ticks: t.over_budget,
+            tick: Percentiles {
+                p50_ms: t.p50_ms,
+                p99_ms: t.p99_ms,
+                max_ms: t.max_ms,
+            },
+            linearize: t.stages.linearize,
+            qp_solve: t.stages.qp_solve,
+            line_search: t.stages.line_search,
+            prepare: t.stages.prepare,
+            qp_iterations_mean: t.stages.qp_iterations_mean,
+            qp_iterations_max: t.stages.qp_iterations_max,
+            sqp_iterations_mean: t.stages.sqp_iterations_mean,
+            prediction_error: t.prediction_error,
+            prepared_qp_ticks: t.prepared_qp,
+        }
+    }
+}
+
 /// Run the benchmark and return its report.
 pub fn measure(args: &Args) -> anyhow::Result<Report> {
     let kind: ControllerKind = args.controller.parse()?;
@@ -179,38 +228,16 @@ pub fn measure(args: &Args) -> anyhow::Result<Report> {
         write_tick_log(path, &result.tick_log)
             .with_context(|| format!("writing the tick log {}", path.display()))?;
     }
-    let t = result.ticks;
-    Ok(Report {
-        controller: kind.to_string(),
-        backend: planner.backend_name().to_owned(),
-        shadow: false,
-        samples: planner.particles(),
-        threads: spec.sqp.threads,
-        iterations_per_tick: spec.iterations_per_tick,
-        preparation_iterations: spec.preparation_iterations,
-        horizon: spec.mpc.horizon,
-        rate_hz: rate,
-        scenario: args.scenario.clone(),
-        outcome: result.outcome.label().to_owned(),
-        ticks: t.ticks,
-        fresh_ticks: t.fresh,
-        tick_budget_ms: args.tick_budget.ms,
-        over_budget_ticks: t.over_budget,
-        tick: Percentiles {
-            p50_ms: t.p50_ms,
-            p99_ms: t.p99_ms,
-            max_ms: t.max_ms,
-        },
-        linearize: t.stages.linearize,
-        qp_solve: t.stages.qp_solve,
-        line_search: t.stages.line_search,
-        prepare: t.stages.prepare,
-        qp_iterations_mean: t.stages.qp_iterations_mean,
-        qp_iterations_max: t.stages.qp_iterations_max,
-        sqp_iterations_mean: t.stages.sqp_iterations_mean,
-        prediction_error: t.prediction_error,
-        prepared_qp_ticks: t.prepared_qp,
-    })
+    let backend = planner.backend_name().to_owned();
+    Ok(Report::new(
+        args,
+        &spec,
+        (kind, backend, planner.particles()),
+        false,
+        &result,
+        &result.ticks,
+        rate,
+    ))
 }
 
 /// The columns of `--tick-log`, in order.
@@ -293,37 +320,16 @@ fn shadow(
         }
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
     }
-    let ms = |v: &[u64]| Percentiles::of(&mut v.to_vec());
-    let iters = &t.qp_iterations;
-    Ok(Report {
-        controller: kind.to_string(),
-        backend,
-        shadow: true,
-        samples: particles,
-        threads: spec.sqp.threads,
-        iterations_per_tick: spec.iterations_per_tick,
-        preparation_iterations: spec.preparation_iterations,
-        horizon: spec.mpc.horizon,
-        rate_hz: rate,
-        scenario: args.scenario.clone(),
-        outcome: result.outcome.label().to_owned(),
-        ticks: t.tick_ns.len() as u64,
-        fresh_ticks: t.fresh,
-        tick_budget_ms: args.tick_budget.ms,
-        over_budget_ticks: t.over_budget,
-        tick: ms(&t.tick_ns),
-        linearize: ms(&t.linearize_ns),
-        qp_solve: ms(&t.solve_ns),
-        line_search: ms(&t.line_search_ns),
-        prepare: ms(&t.prepare_ns),
-        qp_iterations_mean: iters.iter().map(|&i| f64::from(i)).sum::<f64>()
-            / iters.len().max(1) as f64,
-        qp_iterations_max: iters.iter().copied().max().unwrap_or(0),
-        sqp_iterations_mean: t.sqp_iterations.iter().map(|&i| f64::from(i)).sum::<f64>()
-            / t.sqp_iterations.len().max(1) as f64,
-        prediction_error: ErrorPercentiles::of(&mut t.prediction_errors.clone()),
-        prepared_qp_ticks: t.prepared_qp,
-    })
+    let ticks = TickStats::of(&t.ticks, 0);
+    Ok(Report::new(
+        args,
+        spec,
+        (kind, backend, particles),
+        true,
+        &result,
+        &ticks,
+        rate,
+    ))
 }
 
 /// Every backend of `args.backend` in shadow mode, one lap each behind the same driver: the
