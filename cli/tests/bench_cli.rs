@@ -204,25 +204,23 @@ fn the_tick_log_holds_every_tick_of_the_report() {
     let prepared = count("prepared_qp", &|s| s == "true");
     assert_eq!(prepared, r["prepared_qp_ticks"].as_u64().unwrap());
     assert!(prepared > 0, "no tick solved a prepared QP");
-    let slowest = rows
-        .iter()
-        .map(|row| num(row, "tick_ms"))
-        .fold(0.0, f64::max);
-    let reported = r["tick"]["max_ms"].as_f64().unwrap();
-    assert!(
-        (slowest - reported).abs() < 1e-9,
-        "{slowest} against {reported}"
-    );
-    let worst_miss = rows
-        .iter()
-        .filter(|row| !row[col("prediction_error")].is_empty())
-        .map(|row| num(row, "prediction_error"))
-        .fold(0.0, f64::max);
-    let reported = r["prediction_error"]["max"].as_f64().unwrap();
-    assert!(
-        (worst_miss - reported).abs() < 1e-12,
-        "{worst_miss} against {reported}"
-    );
+    // the slowest tick and the worst miss, against the report's (times to the nanosecond)
+    let largest = |name: &str| {
+        rows.iter()
+            .filter(|row| !row[col(name)].is_empty())
+            .map(|row| num(row, name))
+            .fold(0.0, f64::max)
+    };
+    for (name, reported, tolerance) in [
+        ("tick_ms", &r["tick"]["max_ms"], 1e-9),
+        ("prediction_error", &r["prediction_error"]["max"], 1e-12),
+    ] {
+        let (logged, reported) = (largest(name), reported.as_f64().unwrap());
+        assert!(
+            (logged - reported).abs() < tolerance,
+            "{name}: {logged} against {reported}"
+        );
+    }
     for row in &rows {
         assert!(num(row, "tick_ms") >= num(row, "qp_solve_ms"), "{row:?}");
     }
